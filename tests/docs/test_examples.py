@@ -20,6 +20,7 @@ The conventions (also stated in README.md, section Documentation):
 
 from __future__ import annotations
 
+import csv
 import os
 import re
 import subprocess
@@ -183,9 +184,24 @@ def example_environment() -> dict:
 RUNNABLE_PAGES = [page for page in PAGES if examples(page)]
 
 
+def check_campaign_page(folder: Path) -> None:
+    """What campaigns.md says its first command does: the detumble built-in's Monte Carlo
+    table (cut to 4 runs), not one nominal run."""
+    with open(folder / "detumble-mc" / "campaign.csv", newline="") as table:
+        rows = list(csv.DictReader(table))
+    assert [row["mc_run"] for row in rows] == ["0", "1", "2", "3"]
+    assert {row["status"] for row in rows} == {"complete"}
+    assert len({row["initial.attitude.omega_BN_B[0]"] for row in rows}) == 4  # dispersed
+    assert (folder / "detumble-mc" / "report" / "campaign.pdf").exists()
+
+
+AFTERWARDS = {"docs/campaigns.md": check_campaign_page}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("page", RUNNABLE_PAGES, ids=page_id)
 def test_examples_run_as_written(page, tmp_path):
     env = example_environment()
     for block in examples(page):
         run_block(block, tmp_path, env)
+    AFTERWARDS.get(page_id(page), lambda folder: None)(tmp_path)
