@@ -1,88 +1,95 @@
 """The run report: one PNG per figure the run has data for, and one PDF with a summary page
-followed by the same figures."""
+followed by the same figures. Given several results, the same figures with the runs
+overlaid, their differences (two runs) and a side-by-side summary table.
+
+Every page has one size (figures.PAGE_SIZE) and the same fixed margins.
+"""
 
 from __future__ import annotations
 
 import os
-import tomllib
 from pathlib import Path
+from typing import Sequence
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
 from propdyn.engine.output import Result
-from propdyn.reports.figures import FIGURES, members
+from propdyn.reports.figures import (
+    PAGE_DPI, Run, make_figures, members, new_figure, parse_scenario,
+)
+from propdyn.results.units import COUNT, is_count, summary_unit
 
 PDF_NAME = "report.pdf"
+PNG_DPI = PAGE_DPI
 SHOWN_KEY_FIGURES = ("final_mass", "propellant_used")  # on their own lines of the summary
-PNG_DPI = 110
+MAX_EVENT_ROWS = 24
+PNG_COMPRESSION = 3  # zlib level: files 20 % larger than level 6, encoded 40 % faster
 
 
-def write_report(result: Result, out_dir: str | os.PathLike, title: str | None = None,
-                 scenario_toml: str | None = None) -> list[Path]:
+def write_report(result: Result | Sequence[Result], out_dir: str | os.PathLike,
+                 title: str | None = None, scenario_toml: str | None = None,
+                 labels: Sequence[str] | None = None) -> list[Path]:
     """Write `<figure>.png` for each figure and `report.pdf`; return their paths (PNGs in
     report order, then the PDF). The scenario text defaults to the one stored in a result
-    read from file (`StoredResult.scenario_toml`)."""
+    read from file (`StoredResult.scenario_toml`). A list of results gives the comparison
+    report (`labels` name the runs; default: their scenario names, or file names)."""
+    if isinstance(result, (list, tuple)):
+        from propdyn.reports.comparison import write_comparison_report
+
+        return write_comparison_report(result, out_dir, labels=labels, title=title)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     toml_text = scenario_toml if scenario_toml is not None else getattr(result, "scenario_toml", "")
-    scenario = _parse_scenario(toml_text)
-    title = title or scenario.get("name") or "propdyn run"
-    figures = {name: figure for name, make in FIGURES.items()
-               if (figure := make(result)) is not None}
-    return save_figures(out_dir, figures, summary_page(result, title, scenario), title, PDF_NAME)
+    run = Run(result, scenario=parse_scenario(toml_text or ""))
+    title = title or run.scenario.get("name") or "propdyn run"
+    figures = make_figures(run)
+    return save_figures(out_dir, figures, summary_page(run, title), title, PDF_NAME)
 
 
-def save_figures(out_dir: Path, figures: dict[str, Figure], first_page: Figure, title: str,
-                 pdf_name: str) -> list[Path]:
-    """`<name>.png` per figure, then one PDF: the first page, then the figures. The paths
+def save_figures(out_dir: Path, figures: dict[str, Figure], first_page: Figure | list[Figure],
+                 title: str, pdf_name: str) -> list[Path]:
+    """`<name>.png` per figure, then one PDF: the first page(s), then the figures. The paths
     written (PNGs, then the PDF)."""
     written = []
     for name, figure in figures.items():
         written.append(out_dir / f"{name}.png")
-        figure.savefig(written[-1], dpi=PNG_DPI)
+        figure.savefig(written[-1], dpi=PNG_DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
     written.append(out_dir / pdf_name)
+    pages = first_page if isinstance(first_page, list) else [first_page]
     with PdfPages(written[-1], metadata={"Title": title, "Creator": "propdyn"}) as pdf:
-        pdf.savefig(first_page)
+        for page in pages:
+            pdf.savefig(page)
         for figure in figures.values():
             pdf.savefig(figure)
     return written
 
 
-def _parse_scenario(text: str) -> dict:
-    """The scenario as run; a report is still worth writing when the text is absent or odd."""
-    try:
-        return tomllib.loads(text) if text else {}
-    except tomllib.TOMLDecodeError:
-        return {}
-
-
 # -- the summary page ---------------------------------------------------------------------------
-def summary_page(result: Result, title: str, scenario: dict) -> Figure:
-    figure = Figure(figsize=(8.27, 11.69))  # A4 portrait
-    FigureCanvasAgg(figure)
-    figure.text(0.08, 0.94, title, fontsize=18, weight="bold")
-    description = scenario.get("description", "")
+def summary_page(run: Run | Result, title: str, scenario: dict | None = None) -> Figure:
+    """Title and description; left: the run (status, duration, integrator, mass model, parts,
+    integrator statistics); right: every key figure with its unit, then the events."""
+    run = run if isinstance(run, Run) else Run(run, scenario=scenario or {})
+    figure = new_figure("")
+    figure.text(0.05, 0.94, title, fontsize=18, weight="bold")
+    description = run.scenario.get("description", "")
     if description:
-        figure.text(0.08, 0.91, description, fontsize=11, style="italic", wrap=True)
-    lines = _summary_lines(result, scenario)
-    figure.text(0.08, 0.87, "\n".join(lines), fontsize=9.5, family="monospace", va="top")
+        figure.text(0.05, 0.905, description, fontsize=11, style="italic", wrap=True)
+    left = _table(_run_rows(run) + [("", "")] + [("integrator statistics", "")]
+                  + _stats_rows(run.result))
+    figure.text(0.05, 0.86, "\n".join(left), fontsize=9, family="monospace", va="top")
+    right = _table(key_figure_rows(run.result)) + [""] + event_lines(run)
+    figure.text(0.52, 0.86, "\n".join(right), fontsize=9, family="monospace", va="top")
     return figure
 
 
-def _summary_lines(result: Result, scenario: dict) -> list[str]:
-    rows = _run_rows(result, scenario) + [("", "")] + _figure_rows(result)
-    rows += [("", ""), ("integrator statistics", "")] + _stats_rows(result)
-    others = [(f"  {key}", _number(value)) for key, value in result.summary.items()
-              if key not in SHOWN_KEY_FIGURES and "error" not in key]
-    if others:
-        rows += [("", ""), ("other key figures", "")] + others
-    width = max(len(label) for label, _ in rows)
+def _table(rows: list[tuple[str, str]]) -> list[str]:
+    width = max((len(label) for label, _ in rows), default=0)
     return [f"{label:<{width}}  {value}" if label else "" for label, value in rows]
 
 
-def _run_rows(result: Result, scenario: dict) -> list[tuple[str, str]]:
+def _run_rows(run: Run) -> list[tuple[str, str]]:
+    result, scenario = run.result, run.scenario
     simulation = scenario.get("simulation", {})
     attrs = getattr(result, "attrs", {})
     rows = [
@@ -94,6 +101,7 @@ def _run_rows(result: Result, scenario: dict) -> list[tuple[str, str]]:
         ("samples", f"{len(result.time)}"),
         ("integrator", str(simulation.get("integrator", "(default)"))),
         ("mass model", str(simulation.get("mass_model", "(default)"))),
+        ("central body", str(scenario.get("environment", {}).get("central_body", "none"))),
         ("tanks", _names(result, "tank", "mass")),
         ("thrusters", _names(result, "thruster", "thrust")),
         ("pendulums", _names(result, "pendulum", "phi")),
@@ -107,21 +115,36 @@ def _run_rows(result: Result, scenario: dict) -> list[tuple[str, str]]:
 
 def _names(result: Result, group: str, leaf: str) -> str:
     names = members(result, group, leaf)
-    return f"{len(names)}" + (f" ({', '.join(names)})" if names else "")
+    shown = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
+    return f"{len(names)}" + (f" ({shown})" if names else "")
 
 
-def _figure_rows(result: Result) -> list[tuple[str, str]]:
-    summary = result.summary
-    final_mass = summary.get("final_mass")
-    if final_mass is None and "hub/mass" in result and len(result.time):
-        final_mass = float(result["hub/mass"][-1])
-    rows = [("final mass", _number(final_mass, "kg")),
-            ("propellant used", _number(summary.get("propellant_used"), "kg"))]
-    errors = [(key, value) for key, value in summary.items() if "error" in key]
-    rows += [("conservation", "worst relative change over the run" if errors
-              else "(none reported)")]
-    rows += [(f"  {key}", _number(value)) for key, value in errors]
+def key_figure_rows(result: Result) -> list[tuple[str, str]]:
+    """The key figures with units: mass first, then the others in the engine's order,
+    conservation errors last."""
+    summary = dict(result.summary)
+    if "final_mass" not in summary and "hub/mass" in result and len(result.time):
+        summary["final_mass"] = float(result["hub/mass"][-1])
+    rows = [("key figures", "")]
+    rows += [(f"  {key}", format_value(key, summary.get(key))) for key in SHOWN_KEY_FIGURES]
+    rows += [(f"  {key}", format_value(key, value)) for key, value in summary.items()
+             if key not in SHOWN_KEY_FIGURES and not key.startswith("rel_error")]
+    errors = [(f"  {key}", format_value(key, value)) for key, value in summary.items()
+              if key.startswith("rel_error")]
+    if errors:
+        rows += [("", ""), ("conservation (worst relative change)", "")] + errors
     return rows
+
+
+def event_lines(run: Run) -> list[str]:
+    lines = ["events" if run.events else "events: none"]
+    lines += [f"  t = {when:<12.6g} s  {what}" for when, what in run.events[:MAX_EVENT_ROWS]]
+    if len(run.events) > MAX_EVENT_ROWS:
+        lines.append(f"  ... and {len(run.events) - MAX_EVENT_ROWS} more")
+    lines += ["", "burns (main engines)" if run.burns else "burns: none"]
+    lines += [f"  {start:.6g} s to {end:.6g} s ({end - start:.4g} s)"
+              for start, end in run.burns[:MAX_EVENT_ROWS]]
+    return lines
 
 
 def _stats_rows(result: Result) -> list[tuple[str, str]]:
@@ -132,11 +155,21 @@ def _stats_rows(result: Result) -> list[tuple[str, str]]:
             ("  segments", f"{stats.segments}")]
 
 
-def _number(value, unit: str = "") -> str:
+def format_value(key: str, value) -> str:
+    """A key figure with its unit (counts as integers)."""
     if value is None:
         return "-"
-    text = f"{value:.6g}" if abs(value) >= 1e-3 or value == 0 else f"{value:.3e}"
-    return f"{text} {unit}".strip()
+    unit = summary_unit(key)
+    if is_count(key) and value == value:
+        return f"{int(round(value))}"
+    text = _number(value)
+    return f"{text} {unit}".strip() if unit not in ("", "-", COUNT) else text
+
+
+def _number(value) -> str:
+    value = float(value)
+    return f"{value:.6g}" if abs(value) >= 1e-3 or value == 0 or value != value \
+        else f"{value:.3e}"
 
 
 def _seconds(value) -> str:

@@ -73,7 +73,8 @@ def samples(time: np.ndarray, layout) -> dict[str, np.ndarray]:
         [np.cos(data["pendulum/p1/phi"]), np.sin(data["pendulum/p1/phi"]), 0 * time])
     data["control/sigma_BR"] = data["hub/sigma_BN"] * np.exp(-time / 100)[:, None]
     data["control/torque_B"] = -0.1 * data["control/sigma_BR"]
-    data["hub/inertia_C_B"] = np.repeat(np.diag([10.0, 10.0, 4.0])[None], n, axis=0)
+    data["hub/inertia_C_B"] = np.diag([10.0, 10.0, 4.0])[None] * (1 - time / 6000)[:, None, None]
+    data["hub/r_CB_B"][:, 2] = -0.1 * main / 4.0
     drift = 1e-13 * time / time[-1]
     data["conserved/orbital_energy"] = -2.9e7 * (1 + drift)
     data["conserved/rotational_energy"] = 8.0 * (1 - 5 * drift)
@@ -103,12 +104,13 @@ def pdf_pages(path) -> int:
 
 
 ALL_FIGURES = list(figures.FIGURES)
+IN_ORBIT = ("orbit", "elements")  # the synthetic scenario is in free space: "trajectory" instead
 
 
 def test_every_figure_for_a_full_run(tmp_path):
     written = write_report(synthetic_result(), tmp_path, scenario_toml=SCENARIO)
     pngs = [path for path in written if path.suffix == ".png"]
-    assert [path.stem for path in pngs] == ALL_FIGURES
+    assert [path.stem for path in pngs] == [name for name in ALL_FIGURES if name not in IN_ORBIT]
     for path in pngs:
         assert path.read_bytes()[:8] == PNG_SIGNATURE
     pdf = tmp_path / PDF_NAME
@@ -135,9 +137,13 @@ def test_figures_have_titles_and_labelled_axes():
     result = synthetic_result()
     for name, make in figures.FIGURES.items():
         figure = make(result)
+        if name in IN_ORBIT:
+            assert figure is None
+            continue
         assert figure.get_suptitle(), name
         visible = [axes for axes in figure.axes if axes.get_visible()]
-        assert all(axes.get_ylabel() for axes in visible), f"{name}: unlabelled y axis"
+        assert all(any(a.get_ylabel() for a in axes.get_shared_y_axes().get_siblings(axes))
+                   for axes in visible), f"{name}: unlabelled y axis"
         time_axes = [axes for axes in visible if axes.get_xlabel().startswith("time [")]
         assert time_axes, f"{name}: no time axis with units"
 
@@ -150,38 +156,53 @@ def test_spin_figure_only_for_axisymmetric_bodies():
     assert figures.spin_and_transverse_rates(result) is None
 
 
-def test_relative_variation_is_seed_002_normalisation():
+def test_relative_error_is_the_norm_of_the_change_over_the_initial_norm():
     values = np.array([[3.0, 4.0, 0.0], [3.0, 4.0, 1e-9], [3.5, 4.0, 0.0]])
-    relative, label = figures.relative_variation(values)
-    np.testing.assert_allclose(relative[1], [0, 0, 2e-10])
-    np.testing.assert_allclose(relative[2], [0.1, 0, 0])
-    assert "|X_0|" in label
-    at_rest = np.array([[0.0], [2.0], [4.0]])
-    relative, label = figures.relative_variation(at_rest)
-    np.testing.assert_allclose(relative[:, 0], [0, 0.5, 1.0])
+    relative, label = figures.relative_error(values)
+    np.testing.assert_allclose(relative, [0, 2e-10, 0.1])
+    assert "|X₀|" in label
+    at_rest = np.array([[0.0], [2.0], [-4.0]])  # sign flips do not matter: a norm
+    relative, label = figures.relative_error(at_rest)
+    np.testing.assert_allclose(relative, [0, 0.5, 1.0])
     assert "max" in label
 
 
-def test_closed_system_variation_is_relative_to_the_spacecraft_momentum():
+def test_closed_system_error_is_relative_to_the_spacecraft_momentum():
     inside = np.array([[0.0, 20.0, 0.0], [0.0, 20.0, 1000.0], [0.0, 20.0, 2000.0]])
     carried = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1000.0], [0.0, 0.0, -1998.0]])
-    relative, label = figures.closed_system_variation(inside, carried)
-    np.testing.assert_allclose(relative[2], [0.0, 0.0, 2.0 / np.hypot(20.0, 2000.0)])
+    relative, label = figures.closed_system_error(inside, carried)
+    np.testing.assert_allclose(relative[2], 2.0 / np.hypot(20.0, 2000.0))
     assert "sc" in label
+
+
+def test_conservation_panels_are_log_axes_without_mathtext_ticks():
+    figure = figures.conservation(synthetic_result())
+    for axes in figure.axes:
+        if axes.get_visible():
+            assert axes.get_yscale() == "log"
+    assert figures.decade_label(1e-12) == "10⁻¹²" and figures.decade_label(1.0) == "1"
+    assert figures.decade_label(3e-5) == ""
 
 
 def test_long_runs_use_hours_and_are_decimated():
     result = synthetic_result(seconds=36000.0, rows=40001)
     axes = figures.rates(result).axes[0]
     assert axes.get_xlabel() == "time [h]"
-    assert len(axes.lines[0].get_xdata()) <= 2 * figures.MAX_POINTS
+    assert len(axes.lines[0].get_xdata()) <= figures.MAX_POINTS + 10
 
 
-def test_slosh_deflection_is_the_angle_from_the_initial_direction():
+def test_slosh_deflection_is_the_angle_from_the_rest_direction():
     result = synthetic_result()
-    panel = figures.slosh(result).axes[2]
+    zoom, whole = figures.slosh(result).axes
     expected = np.degrees(np.abs(result["pendulum/p1/phi"]))  # l_B turns by phi about z
-    np.testing.assert_allclose(panel.lines[0].get_ydata(), expected, atol=1e-5)
+    assert whole.get_xlabel() == "time [s]"
+    drawn = np.searchsorted(result.time, whole.lines[0].get_xdata())
+    np.testing.assert_allclose(whole.lines[0].get_ydata(), expected[drawn], atol=1e-5)
+    assert zoom.lines[0].get_xdata().max() <= figures.SLOSH_ZOOM  # the first minutes
+    tilted = figures.Run(result, scenario={"pendulum": [{"name": "p1", "p1_B": [0, 1, 0]}]})
+    np.testing.assert_allclose(figures.deflection_deg(result["pendulum/p1/l_B"],
+                                                      figures.rest_direction(tilted, "p1")),
+                               90.0 - np.degrees(result["pendulum/p1/phi"]), atol=1e-9)
 
 
 def test_momentum_figure_drops_linear_momentum_in_orbit(tmp_path):
