@@ -1,4 +1,5 @@
-"""`propdyn report RESULT.h5 [-o DIR]`: the figures (PNG) and the PDF report of a result."""
+"""`propdyn report RESULT.h5 [MORE.h5 ...] [-o DIR]`: the figures (PNG) and the PDF report of a
+result, or the comparison report of several (runs overlaid, differences, side-by-side table)."""
 
 from __future__ import annotations
 
@@ -18,23 +19,43 @@ def fail_unreadable(err: ResultFileError) -> NoReturn:
 
 
 def report(
-    result_file: Path = typer.Argument(..., metavar="RESULT.h5", help="A result file."),
-    out_dir: Path | None = typer.Option(None, "-o", "--output", metavar="DIR",
-                                        help="Folder for the report (default: <RESULT>-report)."),
+    result_files: list[Path] = typer.Argument(..., metavar="RESULT.h5 [MORE.h5 ...]",
+                                              help="A result file, or several to compare."),
+    out_dir: Path | None = typer.Option(
+        None, "-o", "--output", metavar="DIR",
+        help="Folder for the report (default: <RESULT>-report, or <FIRST>-comparison)."),
     title: str | None = typer.Option(None, help="Report title (default: the scenario name)."),
+    labels: list[str] = typer.Option([], "--label", metavar="TEXT",
+                                     help="Name of each run in a comparison, in file order "
+                                          "(repeat: --label full --label quasi-static)."),
 ) -> None:
-    """Write one PNG per figure and report.pdf (failed runs too: their data up to the end)."""
+    """Write one PNG per figure and report.pdf (failed runs too: their data up to the end).
+
+    Several results: the same figures with the runs overlaid, for two runs their differences
+    (attitude angle, rates, position, mass), and a side-by-side table of the key figures.
+    """
     from propdyn.reports.document import write_report  # matplotlib: only when needed
 
-    try:
-        result = read_result(result_file, allow_failed=True)
-    except ResultFileError as err:
-        fail_unreadable(err)
-    out_dir = out_dir if out_dir is not None else result_file.with_name(
-        f"{result_file.stem}-report")
-    written = write_report(result, out_dir, title)
-    if result.status != "complete":
-        typer.echo(f"note: {result_file} is a {result.status} run: {result.message}", err=True)
+    if labels and len(labels) != len(result_files):
+        typer.echo(f"error: --label: {len(labels)} labels for {len(result_files)} result "
+                   "files; give one per file, in order", err=True)
+        raise typer.Exit(BAD_INPUT_EXIT)
+    results = []
+    for result_file in result_files:
+        try:
+            results.append(read_result(result_file, allow_failed=True))
+        except ResultFileError as err:
+            fail_unreadable(err)
+    first = result_files[0]
+    suffix = "report" if len(results) == 1 else "comparison"
+    out_dir = out_dir if out_dir is not None else first.with_name(f"{first.stem}-{suffix}")
+    if len(results) == 1:
+        written = write_report(results[0], out_dir, title)
+    else:
+        written = write_report(results, out_dir, title, labels=labels or None)
+    for result_file, result in zip(result_files, results):
+        if result.status != "complete":
+            typer.echo(f"note: {result_file} is a {result.status} run: {result.message}", err=True)
     typer.echo(f"{len(written) - 1} figures + {written[-1].name} in {out_dir}")
 
 

@@ -37,8 +37,17 @@ def run(
     quiet: bool = typer.Option(False, "--quiet", "-q",
                                help="No progress bar and no summary (errors still shown)."),
     mc_run: int | None = MC_RUN_OPTION,
+    compare_mass_models: bool = typer.Option(
+        False, "--compare-mass-models",
+        help="Run with the full and the quasi-static mass model: OUT-full.h5, "
+             "OUT-quasi-static.h5 and their comparison report (--report DIR, default "
+             "OUT-mass-models/)."),
 ) -> None:
     """Simulate SCENARIO and write its result file."""
+    if compare_mass_models:
+        from propdyn.mass_model_comparison import run_both
+
+        return run_both(scenario, overrides, output, report, quiet, mc_run)
     try:
         loaded = select_mc_run(load_scenario(scenario, overrides), mc_run)
     except ScenarioError as err:

@@ -11,6 +11,7 @@ every time axis shows the burns (shaded) and the events (dotted lines) of the ru
 from __future__ import annotations
 
 import re
+import textwrap
 import tomllib
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -35,6 +36,7 @@ AXISYMMETRY_TOLERANCE = 1e-6
 NEGLIGIBLE_START = 1e-6
 LOG_FLOOR = 1e-16  # below this fraction of a log panel's peak, values are drawn at the floor
 LINESTYLES = ("-", "--", ":", "-.")
+LEGEND_WIDTH = 30  # characters per legend line: longer labels wrap (the legend is outside)
 SLOSH_ZOOM = 300.0  # [s] the slosh figure's zoomed window: the first five minutes
 ON_FRACTION = 1e-3  # a thruster is firing above this fraction of its largest thrust
 STYLE = {
@@ -233,7 +235,8 @@ class Page:
         style = {"color": f"C{k if self.overlay else member}",
                  "linestyle": LINESTYLES[member % len(LINESTYLES)] if self.overlay else "-"}
         style.update(kwargs)
-        name = label if not self.overlay else (f"{run.label}: {label}" if label else run.label)
+        name = label if not self.overlay else textwrap.fill(
+            f"{run.label}: {label}" if label else run.label, LEGEND_WIDTH)
         return axes.plot(t[rows], values[rows], label=name or None, **style)
 
     def finish_time_axis(self, axes, xlabel: bool = True, marks: bool = True) -> None:
@@ -245,16 +248,18 @@ class Page:
         legend(axes)
 
     def mark(self, axes) -> None:
-        shown = False
+        shaded: set[tuple[float, float]] = set()  # overlaid runs often burn alike: once
         for k, run in enumerate(self.runs):
             for start, end in run.burns:
+                if (round(start, 6), round(end, 6)) in shaded:
+                    continue
+                shaded.add((round(start, 6), round(end, 6)))
                 axes.axvspan(start / self.scale, end / self.scale, color=BURN_COLOUR,
                              alpha=0.12, linewidth=0, zorder=0)
-                shown = True
             for when, _ in run.events:
                 axes.axvline(when / self.scale, color=f"C{k}" if self.overlay else EVENT_COLOUR,
                              linestyle=":", linewidth=1.0, zorder=1)
-        axes._propdyn_burns = shown  # legend() adds a "burn" entry
+        axes._propdyn_burns = bool(shaded)  # legend() adds a "burn" entry
 
     def label_events(self, axes) -> None:
         """The events' names, written once, along their lines in the top panel."""
