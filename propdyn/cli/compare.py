@@ -1,4 +1,5 @@
-"""`propdyn compare A.h5 B.h5`: dataset by dataset, B the reference (numpy.allclose)."""
+"""`propdyn compare A.h5 B.h5`: dataset by dataset, B the reference (numpy.allclose);
+attitudes as the rotation angle between them."""
 
 from __future__ import annotations
 
@@ -34,19 +35,34 @@ def compare(
         fail_unreadable(err)
     typer.echo(format_report(comparison, all_datasets))
     if not comparison.ok:
-        names = ", ".join(d.name for d in comparison.mismatches)
-        typer.echo(f"MISMATCH in {len(comparison.mismatches)} dataset(s): {names}", err=True)
+        listed = [d for d in comparison.mismatches
+                  if d.name != "time" and not comparison.only_longer(d)]
+        head = [length_line(comparison)] if comparison.lengths else []
+        names = ", ".join(d.name for d in listed)
+        tail = [f"{len(listed)} dataset(s): {names}"] if listed else []
+        typer.echo("MISMATCH in " + "; ".join(head + tail), err=True)
         raise typer.Exit(MISMATCH_EXIT)
+
+
+def length_line(comparison: ComparisonReport) -> str:
+    n_a, n_b = comparison.lengths
+    series = sum(comparison.only_longer(d) for d in comparison.datasets)
+    return (f"different lengths: A has {n_a} samples, B has {n_b}; its {series} time series "
+            "are not compared sample by sample")
 
 
 def format_report(comparison: ComparisonReport, all_datasets: bool = False) -> str:
     """A table of the worst differences, mismatches first."""
     shown = comparison.datasets if all_datasets else comparison.mismatches
+    if comparison.lengths:  # one line says it, not one row per series
+        shown = [d for d in shown if d.name != "time" and not comparison.only_longer(d)]
     lines = [f"A: {comparison.a}", f"B: {comparison.b} (reference)",
              f"rtol {comparison.rtol:g}, atol {comparison.atol:g}: "
              f"{len(comparison.datasets) - len(comparison.mismatches)} of "
              f"{len(comparison.datasets)} datasets match"]
     lines += [f"note: {note}" for note in comparison.notes]
+    if comparison.lengths:
+        lines.append(length_line(comparison))
     if shown:
         width = max(len(d.name) for d in shown)
         lines.append(f"{'dataset':<{width}}  {'status':<14}  {'max |A-B|':>10}  "

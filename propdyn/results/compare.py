@@ -4,6 +4,10 @@ An element matches when `|a - b| <= atol + rtol * |b|` (numpy.allclose: `b` is t
 NaN matches NaN at the same place). Every series, `/time` and each key figure of `/summary`
 (`summary/<key>`) is compared; a dataset present in one file only, a shape or a units
 difference is a mismatch too. Data are read in blocks of samples, so memory stays bounded.
+
+Attitudes (MRP series `.../sigma_*`) are compared as the angle of the rotation between the
+two attitudes [rad], matching when it is <= atol + rtol: their components are not comparable
+(sigma and its shadow set describe one attitude, and differ by up to 2).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from propdyn.results.hdf5 import TIME, ResultFile, open_result
+from propdyn.results.rotations import angle_between_deg
 
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-9
@@ -26,6 +31,7 @@ SHAPE = "shape mismatch"
 UNITS = "units mismatch"
 ONLY_IN_A = "only in A"
 ONLY_IN_B = "only in B"
+ROTATION_ANGLE = "rad (rotation angle)"
 
 
 @dataclass(frozen=True)
@@ -64,6 +70,21 @@ class ComparisonReport:
     def mismatches(self) -> list[DatasetComparison]:
         return [d for d in self.datasets if not d.ok]
 
+    @property
+    def lengths(self) -> tuple[int, int] | None:
+        """(samples in A, samples in B) when the runs have different lengths, else None."""
+        time = next((d for d in self.datasets if d.name == TIME), None)
+        if time is None or time.status != SHAPE or not time.shape_a or not time.shape_b:
+            return None
+        return time.shape_a[0], time.shape_b[0]
+
+    def only_longer(self, d: DatasetComparison) -> bool:
+        """A shape mismatch that is only the difference in length of the two runs."""
+        lengths = self.lengths
+        return (lengths is not None and d.status == SHAPE and d.shape_a is not None
+                and d.shape_b is not None and (d.shape_a[0], d.shape_b[0]) == lengths
+                and d.shape_a[1:] == d.shape_b[1:])
+
 
 def compare_results(a: str | os.PathLike, b: str | os.PathLike, rtol: float = DEFAULT_RTOL,
                     atol: float = DEFAULT_ATOL) -> ComparisonReport:
@@ -89,7 +110,30 @@ def _compare_named(name, file_a: ResultFile, file_b: ResultFile, rtol, atol):
         return DatasetComparison(name, status, units=(spec_a or spec_b).units)
     if spec_a.units != spec_b.units:
         return DatasetComparison(name, UNITS, units=f"{spec_a.units} vs {spec_b.units}")
+    if is_attitude(name, spec_a.shape):
+        return _compare_attitude(name, file_a, file_b, rtol, atol)
     return _compare_series(name, file_a, file_b, rtol, atol, spec_a.units)
+
+
+def is_attitude(name: str, shape: tuple[int, ...]) -> bool:
+    """An MRP series: `hub/sigma_BN`, `control/sigma_BR`, ..."""
+    return name.rpartition("/")[2].startswith("sigma_") and tuple(shape) == (3,)
+
+
+def _compare_attitude(name, file_a: ResultFile, file_b: ResultFile, rtol, atol):
+    """The rotation angle between the attitudes of A and B, sample by sample [rad]."""
+    shape_a, shape_b = file_a.handle[name].shape, file_b.handle[name].shape
+    if shape_a != shape_b:
+        return DatasetComparison(name, SHAPE, ROTATION_ANGLE, shape_a, shape_b)
+    worst, bad = 0.0, 0
+    for start in range(0, shape_a[0], BLOCK_ROWS):
+        rows = slice(start, start + BLOCK_ROWS)
+        angle = np.radians(angle_between_deg(file_a.read(name, rows), file_b.read(name, rows)))
+        angle = np.where(np.isnan(angle), np.inf, angle)
+        worst = max(worst, float(angle.max(initial=0.0)))
+        bad += int(np.count_nonzero(angle > atol + rtol))
+    return DatasetComparison(name, MATCH if bad == 0 else MISMATCH, ROTATION_ANGLE, shape_a,
+                             shape_b, worst, worst, bad, shape_a[0])
 
 
 def _compare_series(name, file_a: ResultFile, file_b: ResultFile, rtol, atol, units):

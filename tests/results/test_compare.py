@@ -161,3 +161,44 @@ def test_unreadable_or_failed_files_raise(tmp_path):
     failed = write(tmp_path / "failed.h5", status="failed")
     with pytest.raises(ResultFileError, match="failed.h5: run status is 'failed'"):
         compare_results(failed, good)
+
+
+ATTITUDE = {**BASE_LAYOUT, "hub/sigma_BN": SeriesSpec((3,), "-")}
+
+
+def test_attitude_is_compared_as_the_rotation_angle(tmp_path):
+    """sigma and its shadow set are one attitude (components differ by up to 2): a match;
+    a turn by 1e-4 rad is a 1e-4 rad difference, whatever the components do."""
+    from scipy.spatial.transform import Rotation
+
+    sigma = Rotation.random(100, random_state=1).as_mrp()
+
+    def stored(data):
+        data["hub/sigma_BN"] = sigma.copy()
+
+    def shadowed(data):
+        data["hub/sigma_BN"] = -sigma / np.einsum("ij,ij->i", sigma, sigma)[:, None]
+
+    def turned(data):
+        data["hub/sigma_BN"] = (Rotation.from_mrp(sigma)
+                                * Rotation.from_rotvec([1e-4, 0.0, 0.0])).as_mrp()
+
+    reference = write(tmp_path / "ref.h5", ATTITUDE, edit=stored)
+    same = by_name(compare_results(write(tmp_path / "s.h5", ATTITUDE, edit=shadowed),
+                                   reference))["hub/sigma_BN"]
+    assert same.status == MATCH and same.max_abs < 1e-12
+    assert same.units == compare_module.ROTATION_ANGLE
+    moved = by_name(compare_results(write(tmp_path / "t.h5", ATTITUDE, edit=turned),
+                                    reference))["hub/sigma_BN"]
+    assert moved.status == MISMATCH and moved.mismatched == 100
+    assert moved.max_abs == pytest.approx(1e-4, rel=1e-6)
+
+
+def test_different_lengths_are_one_line_not_a_row_per_series(tmp_path):
+    from propdyn.cli.compare import format_report
+
+    report = compare_results(write(tmp_path / "a.h5", rows=101), write(tmp_path / "b.h5"))
+    assert report.lengths == (101, 100)
+    text = format_report(report)
+    assert "different lengths: A has 101 samples, B has 100" in text
+    assert "shapes" not in text and "hub/r_BN_N" not in text
