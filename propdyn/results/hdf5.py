@@ -26,9 +26,11 @@ import numpy as np
 
 from propdyn import __version__
 from propdyn.engine.output import Result, RunStats, SeriesSpec
+from propdyn.results.units import is_count, summary_unit
 
 FORMAT = 1
 SUMMARY_GROUP = "summary"
+SUMMARY_UNITS = "units"  # /summary/units: one string attribute per key figure
 TIME = "time"
 STATUS_RUNNING = "running"  # only ever seen in a temporary file (a crashed writer's leftovers)
 STATUS_COMPLETE = "complete"
@@ -65,6 +67,16 @@ class StoredResult(Result):
     @property
     def scenario_toml(self) -> str:
         return str(self.attrs.get("scenario_toml", ""))
+
+    def to_dataframe(self, group: str | None = None):
+        """pandas table of a group's series, indexed by time (propdyn.results.tables)."""
+        from propdyn.results.tables import to_dataframe
+        return to_dataframe(self, group)
+
+    def to_xarray(self, group: str | None = None):
+        """xarray Dataset of a group's series on the time coordinate (results.tables)."""
+        from propdyn.results.tables import to_xarray
+        return to_xarray(self, group)
 
 
 def temporary_path(final: Path, pid: int | None = None) -> Path:
@@ -146,6 +158,13 @@ class HDF5Sink:
             chunks=(chunk_rows(shape), *shape), **COMPRESSION)
         dataset.attrs["units"] = spec.units
         dataset.attrs["description"] = spec.description
+        # /time is an HDF5 dimension scale, attached to every scalar series: netCDF readers
+        # (xarray's h5netcdf engine) see a `time` coordinate. Not to vectors and matrices:
+        # their other axes would need scale datasets of their own, which are not time series.
+        if name == TIME:
+            dataset.make_scale(TIME)
+        elif not shape:
+            dataset.dims[0].attach_scale(self._file[TIME])
 
     def _group(self, path: str) -> h5py.Group:
         group = self._file
@@ -203,8 +222,11 @@ class HDF5Sink:
         attrs["segments"] = int(stats.segments)
         attrs["events"] = np.array([str(e) for e in stats.events], dtype=h5py.string_dtype())
         group = self._group(SUMMARY_GROUP)  # key figures in the order the engine gives them
+        units = group.require_group(SUMMARY_UNITS)  # /summary/units: the unit of each key
         for key, value in summary.items():
-            group.attrs[key] = float(value)
+            count = is_count(key) and math.isfinite(value) and float(value).is_integer()
+            group.attrs[key] = int(value) if count else float(value)
+            units.attrs[key] = summary_unit(key)
 
 
 # -- reading ------------------------------------------------------------------------------------
