@@ -10,12 +10,13 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from matplotlib import rc_context
 from matplotlib.figure import Figure
 
 from propdyn.engine.output import Result
 from propdyn.reports.document import PDF_NAME, format_value, save_figures
 from propdyn.reports.figures import (
-    Page, Run, _log_axis, _spans_decades, make_figures, new_figure,
+    STYLE, Page, Run, _log_axis, _spans_decades, make_figures, new_figure,
 )
 from propdyn.results.rotations import angle_between_deg, resample_attitude
 from propdyn.results.units import summary_unit
@@ -52,7 +53,8 @@ def write_comparison_report(results: Sequence[Result], out_dir: str | os.PathLik
     title = title or "Comparison: " + " vs ".join(run.label for run in runs)
     figures = make_figures(runs)
     if len(runs) == 2:
-        figure = differences(runs[0], runs[1])
+        with rc_context(STYLE):
+            figure = differences(runs[0], runs[1])
         if figure is not None:
             figures = {"differences": figure, **figures}
     return save_figures(out_dir, figures, summary_table_page(runs, title), title, PDF_NAME)
@@ -103,7 +105,7 @@ def differences(a: Run, b: Run) -> Figure | None:
     if not found:
         return None
     page = Page([a], f"Differences: {a.label} − {b.label}")  # time marks: A's burns, events
-    panels = page.subplots(len(found), 1, sharex=True)
+    panels = page.subplots(len(found), 1, sharex=True, gridspec_kw={"hspace": 0.3})
     for axes, (quantity, (values, unit)) in zip(panels, found.items()):
         log = _spans_decades(values)
         page.line(axes, 0, values, time=at / page.scale, log=log, color="C3")

@@ -66,3 +66,38 @@ def test_pandas_reads_the_table_with_numeric_columns(tmp_path):
     assert list(frame["run_id"])[:2] == ["run-0000", "run-0001"]
     assert frame["propellant_used"].dtype.kind == "f"
     assert frame.loc[5, "propellant_used"] == rows()[5]["propellant_used"]
+
+
+def test_sweeps_get_line_plots_or_a_heat_map_and_monte_carlo_its_statistics(tmp_path):
+    from propdyn.reports.campaign import campaign_figures, statistics_rows
+
+    sweep = [{"run_id": f"run-{k}", "status": "complete", "message": "", "scenario": "s",
+              "control.K": k + 1.0, "wall_seconds": 1.0, "propellant_used": 0.1 * k}
+             for k in range(4)]
+    assert list(campaign_figures(sweep)) == ["sweep"]
+    axes = campaign_figures(sweep)["sweep"].axes[0]
+    assert list(axes.get_xticks()) == [1.0, 2.0, 3.0, 4.0]  # a tick at each swept value
+    grid = [{"run_id": f"run-{k}-{p}", "status": "complete", "message": "", "scenario": "s",
+             "control.K": k + 1.0, "control.P": float(p), "wall_seconds": 1.0,
+             "propellant_used": 0.1 * k + p} for k in range(3) for p in (5, 10)]
+    figure = campaign_figures(grid)["sweep"]
+    assert figure.axes[0].images  # a heat map
+    written = write_campaign_report(rows(), tmp_path, "campaign out")
+    assert b"s: campaign out" in written[-1].read_bytes()  # titled by the scenario
+    complete = [r for r in rows() if r["status"] == "complete"]
+    table = statistics_rows(complete, ["propellant_used"])
+    assert "p1" in table[0] and "p99" in table[0] and "wall_seconds" not in "".join(table)
+    values = sorted(r["propellant_used"] for r in complete)
+    assert f"{sum(values) / len(values):.5g}" in table[1]
+
+
+def test_angles_straddling_zero_are_wrapped_about_their_circular_mean():
+    import numpy as np
+
+    from propdyn.reports.campaign import wrapped_angles
+
+    raan = np.array([359.0, 1.0, 358.0, 2.0])
+    wrapped = wrapped_angles("final_raan_deg", raan)
+    assert abs(np.mean(wrapped) % 360.0) < 1e-9 or abs(np.mean(wrapped) % 360.0 - 360) < 1e-9
+    assert np.ptp(wrapped) == 4.0  # -2 .. 2 deg, not 1 .. 359
+    assert np.array_equal(wrapped_angles("propellant_used", raan), raan)
