@@ -444,7 +444,8 @@ def is_axisymmetric_about_z(inertia: np.ndarray) -> bool:
 def spin_and_transverse_rates(runs) -> Figure | None:
     """Spin omega_z and transverse rate sqrt(omega_x^2 + omega_y^2), for axisymmetric runs."""
     runs = [run for run in as_runs(runs) if _has([run], "hub/omega_BN_B", "hub/inertia_C_B")
-            and is_axisymmetric_about_z(run["hub/inertia_C_B"][0])]
+            and is_axisymmetric_about_z(run["hub/inertia_C_B"][0])
+            and not is_controlled(run)]  # a 3-axis stabilised craft has no spin to show
     if not runs:
         return None
     page = Page(runs, "Spin and transverse rates (axisymmetric body, spin axis b3)")
@@ -494,7 +495,7 @@ def orbit(runs) -> Figure | None:
     if not orbiting:
         return None
     page = Page(runs, "Orbit of the centre of mass C")
-    grid = page.figure.add_gridspec(1, 2, **MARGINS, wspace=0.2)
+    grid = page.figure.add_gridspec(1, 2, **MARGINS, wspace=0.3)
     with rc_context(STYLE):
         path = page.figure.add_subplot(grid[0], projection="3d")
         altitude = page.figure.add_subplot(grid[1])
@@ -522,8 +523,9 @@ def orbit(runs) -> Figure | None:
 
 
 def trajectory(runs) -> Figure | None:
-    """In free space: how far C travels from its start and how fast."""
-    runs = [run for run in as_runs(runs) if central_body(run.scenario) is None]
+    """In free space, for runs that burn a main engine: how far C travels and how fast
+    (attitude-control firings alone barely move C: nothing worth a page)."""
+    runs = [run for run in as_runs(runs) if central_body(run.scenario) is None and run.burns]
     runs = [run for run in runs if _has([run], "hub/r_CN_N", "hub/v_CN_N")
             and np.ptp(run["hub/r_CN_N"], axis=0).max() > 0]
     if not runs:
@@ -555,6 +557,18 @@ ELEMENT_PANELS = (("a", "semi-major axis a [km]"), ("e", "eccentricity e [-]"),
                   ("i", "inclination i [deg]"), ("raan", "RAAN Ω [deg]"),
                   ("argp", "argument of periapsis ω [deg]"))
 DEFINED_E, DEFINED_I = 1e-3, 1e-3  # below these, periapsis / node directions are undefined
+
+
+FLAT = 1e-5  # a series whose spread is below this fraction of its size is drawn as a change
+
+
+def is_flat(values: np.ndarray) -> bool:
+    """True when tick labels would need more than about five digits to tell values apart."""
+    finite = values[np.isfinite(values)]
+    if len(finite) < 2:
+        return False
+    size = float(np.abs(finite).max())
+    return size > 0 and float(np.ptp(finite)) < FLAT * size
 
 
 def osculating_elements(r_N: np.ndarray, v_N: np.ndarray, mu: float) -> dict[str, np.ndarray]:
@@ -590,14 +604,23 @@ def elements(runs) -> Figure | None:
              if key in ("a", "e", "i")
              or any(np.isfinite(el[key]).any() for *_, el in computed)]
     page = Page(runs, "Osculating orbital elements of C")
-    grid = page.subplots(3, 2, gridspec_kw={"hspace": 0.4})
+    grid = page.subplots(3, 2, gridspec_kw={"hspace": 0.45, "wspace": 0.3})
     for axes, key in zip(grid, shown):
+        label = dict(ELEMENT_PANELS)[key]
+        first = computed[0][3][key]
+        reference = first[np.isfinite(first)][0] if np.isfinite(first).any() else 0.0
+        flat = all(is_flat(el[key]) for *_, el in computed)
         for k, run, rows, el in computed:
-            page.line(axes, k, el[key], time=page.t(run)[rows])
-        if key in ("raan", "argp"):
-            axes.set_title("drawn where defined (i > 0.057 deg, e > 0.001)" if key == "raan"
-                           else "drawn where defined (e > 0.001)", fontsize=8, loc="right")
-        axes.set_ylabel(dict(ELEMENT_PANELS)[key])
+            page.line(axes, k, el[key] - reference if flat else el[key],
+                      time=page.t(run)[rows])
+        if flat:  # a nearly constant element: its change, readable without 12 digits
+            symbol, _, unit = label.rpartition(" ")
+            axes.set_title(f"{symbol} − {reference:.10g} {unit.strip('[]')}", fontsize=8,
+                           loc="left", pad=14)  # above the axis' exponent label
+            label = f"change {unit}"
+        elif key in ("raan", "argp"):
+            axes.set_title("drawn where defined", fontsize=8, loc="right")
+        axes.set_ylabel(label)
         axes.yaxis.set_major_locator(MaxNLocator(5))
         page.finish_time_axis(axes, xlabel=True)
     for unused in grid[len(shown):]:

@@ -105,12 +105,13 @@ def pdf_pages(path) -> int:
 
 ALL_FIGURES = list(figures.FIGURES)
 IN_ORBIT = ("orbit", "elements")  # the synthetic scenario is in free space: "trajectory" instead
+NOT_SHOWN = IN_ORBIT + ("spin",)  # nor a spin figure: the synthetic craft is controlled
 
 
 def test_every_figure_for_a_full_run(tmp_path):
     written = write_report(synthetic_result(), tmp_path, scenario_toml=SCENARIO)
     pngs = [path for path in written if path.suffix == ".png"]
-    assert [path.stem for path in pngs] == [name for name in ALL_FIGURES if name not in IN_ORBIT]
+    assert [path.stem for path in pngs] == [name for name in ALL_FIGURES if name not in NOT_SHOWN]
     for path in pngs:
         assert path.read_bytes()[:8] == PNG_SIGNATURE
     pdf = tmp_path / PDF_NAME
@@ -137,7 +138,7 @@ def test_figures_have_titles_and_labelled_axes():
     result = synthetic_result()
     for name, make in figures.FIGURES.items():
         figure = make(result)
-        if name in IN_ORBIT:
+        if name in NOT_SHOWN:
             assert figure is None
             continue
         assert figure.get_suptitle(), name
@@ -148,8 +149,10 @@ def test_figures_have_titles_and_labelled_axes():
         assert time_axes, f"{name}: no time axis with units"
 
 
-def test_spin_figure_only_for_axisymmetric_bodies():
+def test_spin_figure_only_for_axisymmetric_uncontrolled_bodies():
     result = synthetic_result()
+    assert figures.spin_and_transverse_rates(result) is None  # 3-axis controlled
+    del result.series["control/sigma_BR"]
     assert figures.spin_and_transverse_rates(result) is not None
     result.series["hub/inertia_C_B"] = np.repeat(np.diag([10.0, 11.0, 4.0])[None],
                                                  len(result.time), axis=0)
