@@ -35,6 +35,7 @@ AXISYMMETRY_TOLERANCE = 1e-6
 # dividing by it would turn noise into huge relative variations.
 NEGLIGIBLE_START = 1e-6
 LOG_FLOOR = 1e-16  # below this fraction of a log panel's peak, values are drawn at the floor
+RELATIVE_FLOOR = 1e-17  # relative errors: below double precision's resolution, nothing to see
 LINESTYLES = ("-", "--", ":", "-.")
 LEGEND_WIDTH = 30  # characters per legend line: longer labels wrap (the legend is outside)
 SLOSH_ZOOM = 300.0  # [s] the slosh figure's zoomed window: the first five minutes
@@ -223,14 +224,17 @@ class Page:
         return run.time / self.scale
 
     def line(self, axes, k: int, values: np.ndarray, member: int = 0, label: str = "",
-             time: np.ndarray | None = None, log: bool = False, **kwargs):
-        """Draw run k's `values` against time, thinned by envelope to MAX_POINTS rows."""
+             time: np.ndarray | None = None, log: bool = False, floor: float | None = None,
+             **kwargs):
+        """Draw run k's `values` against time, thinned by envelope to MAX_POINTS rows. On a
+        log axis, values below `floor` (default LOG_FLOOR of the peak) are drawn at it."""
         run = self.runs[k]
         t = self.t(run) if time is None else time
         values = np.asarray(values, dtype=float)
         if log:
             peak = float(np.nanmax(values, initial=0.0))
-            values = np.maximum(values, peak * LOG_FLOOR if peak > 0 else LOG_FLOOR)
+            lowest = peak * LOG_FLOOR if peak > 0 else LOG_FLOOR
+            values = np.maximum(values, max(lowest, floor or 0.0))
         rows = envelope_rows(values)
         style = {"color": f"C{k if self.overlay else member}",
                  "linestyle": LINESTYLES[member % len(LINESTYLES)] if self.overlay else "-"}
@@ -853,7 +857,7 @@ def relative_error(values: np.ndarray) -> tuple[np.ndarray, str]:
 
 def _error_panel(page: Page, axes, k: int, relative: np.ndarray, ylabel: str,
                  title: str) -> None:
-    page.line(axes, k, relative, log=True)
+    page.line(axes, k, relative, log=True, floor=RELATIVE_FLOOR)
     _log_axis(axes)
     axes.set_title(title, fontsize=10)
     axes.set_ylabel(ylabel)
