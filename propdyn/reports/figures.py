@@ -560,6 +560,7 @@ def _equal_cube(axes, points: np.ndarray) -> None:
 ELEMENT_PANELS = (("a", "semi-major axis a [km]"), ("e", "eccentricity e [-]"),
                   ("i", "inclination i [deg]"), ("raan", "RAAN Ω [deg]"),
                   ("argp", "argument of periapsis ω [deg]"))
+ELEMENT_POINTS = 800  # samples whose elements are drawn (they change slowly but in burns)
 DEFINED_E, DEFINED_I = 1e-3, 1e-3  # below these, periapsis / node directions are undefined
 
 
@@ -601,7 +602,7 @@ def elements(runs) -> Figure | None:
         return None
     computed = []
     for k, run, mu, _ in orbiting:
-        rows = envelope_rows(run["hub/r_CN_N"])  # elements of the drawn samples only
+        rows = envelope_rows(run["hub/r_CN_N"], ELEMENT_POINTS)  # each costs a Python call
         computed.append((k, run, rows, osculating_elements(run["hub/r_CN_N"][rows],
                                                            run["hub/v_CN_N"][rows], mu)))
     shown = [key for key, _ in ELEMENT_PANELS
