@@ -1,16 +1,47 @@
-"""Where numba keeps compiled kernels: one directory per version of the kernel sources.
+"""Where numba keeps compiled kernels, and whether they are there, without importing numba.
 
-numba's on-disk cache is keyed by each file's own timestamp, so a kernel that calls a jitted
+numba's on-disk cache is keyed by each file's own contents, so a kernel that calls a jitted
 function from another file keeps the old machine code when only the callee changes. Keying
 the cache directory on a hash of all engine sources makes a stale kernel impossible, and keeps
-caches out of site-packages (which may be read-only). NUMBA_CACHE_DIR set by the user wins.
+caches out of site-packages (which may be read-only).
+
+Location: NUMBA_CACHE_DIR set by the user wins (used as it is); otherwise
+$PROPDYN_CACHE_DIR/numba/<engine digest>, PROPDYN_CACHE_DIR defaulting to
+$XDG_CACHE_HOME/propdyn (~/.cache/propdyn). The directory may be shared by concurrent
+processes and machines: numba writes every index and data file to a temporary name and
+renames it into place, so a reader sees a whole file or none (tests/cli/test_startup.py).
+
+`cache_status()` tells which engine kernels (those the engine calls; helpers only tests call
+are left out) have a fresh cache entry, from numba's own index
+files (the same locator rules as numba.core.caching.UserProvidedCacheLocator: directory
+`<parent dir>_<sha1 of the source dir>`, index `<file stem>.<function>-<first line>.pyXY.nbi`
+holding numba's version and the sha256 of the source file). It reads files only: cheap enough
+to ask before every run.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+import pickle
+import re
+import sys
+import time
+from dataclasses import dataclass
 from pathlib import Path
+
+PACKAGE_DIR = Path(__file__).parent
+ENGINE_DIR = PACKAGE_DIR / "engine"
+# [s] compiling every kernel (`propdyn warmup` on an empty cache): 86 s of CPU on the
+# project's 2-core machine (bench/bench_startup.py); the notice's figure until a warmup has
+# been timed on the machine itself.
+DEFAULT_COMPILE_SECONDS = 90.0
+COMPILE_TIMES_FILE = "compile-seconds.json"
+
+# `@njit(...)` or `@numba.njit(...)` with cache=True, then (after other decorators) its def.
+_DECORATOR = re.compile(r"^@(?:numba\.)?n?jit\((?P<args>[^)]*)\)\s*$")
+_DEF = re.compile(r"^def\s+(?P<name>\w+)\s*\(")
 
 
 def _sources_digest(package_dir: Path) -> str:
@@ -21,8 +52,159 @@ def _sources_digest(package_dir: Path) -> str:
     return h.hexdigest()[:16]
 
 
+def cache_root() -> Path:
+    """propdyn's own cache folder (compile timings, the scenario JSON Schema)."""
+    if os.environ.get("PROPDYN_CACHE_DIR"):
+        return Path(os.environ["PROPDYN_CACHE_DIR"]).expanduser().absolute()
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return (base / "propdyn").absolute()
+
+
 def configure() -> None:
+    """Set NUMBA_CACHE_DIR (before numba is imported) unless the user set it."""
     if "NUMBA_CACHE_DIR" in os.environ:
         return
-    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "propdyn" / "numba"
-    os.environ["NUMBA_CACHE_DIR"] = str(base / _sources_digest(Path(__file__).parent))
+    os.environ["NUMBA_CACHE_DIR"] = str(cache_root() / "numba" / _sources_digest(PACKAGE_DIR))
+
+
+def numba_cache_dir() -> Path | None:
+    """The folder numba caches in (None: NUMBA_CACHE_DIR set empty, numba's default of a
+    __pycache__ beside each source)."""
+    configure()
+    value = os.environ["NUMBA_CACHE_DIR"]
+    return Path(value) if value else None
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """One `@njit(cache=True)` function of the engine that numba caches on its own (kernels
+    with inline="always" are compiled into their callers and have no entry)."""
+
+    source: Path
+    name: str
+    first_line: int  # of its first decorator: numba's disambiguator (co_firstlineno)
+    called: bool = True  # by the engine's own code (else a helper for tests and users)
+
+    @property
+    def label(self) -> str:
+        return f"{self.source.relative_to(PACKAGE_DIR).with_suffix('').as_posix()}.{self.name}"
+
+    def index_path(self, cache_dir: Path | None) -> Path:
+        folder = self.source.parent.absolute()
+        if cache_dir is None:  # numba's InTreeCacheLocator
+            where = folder / "__pycache__"
+        else:  # numba's UserProvidedCacheLocator
+            where = cache_dir / f"{folder.name}_{hashlib.sha1(str(folder).encode()).hexdigest()}"
+        abi = getattr(sys, "abiflags", "")
+        stem = f"{self.source.stem}.{self.name}-{self.first_line}"
+        return where / f"{stem}.py{sys.version_info[0]}{sys.version_info[1]}{abi}.nbi"
+
+
+def engine_kernels(engine_dir: Path = ENGINE_DIR) -> list[Kernel]:
+    """Every cached top-level kernel of the engine, found by reading the sources."""
+    texts = {path: path.read_text(encoding="utf-8") for path in sorted(engine_dir.rglob("*.py"))}
+    kernels = []
+    for path, text in texts.items():
+        lines = text.splitlines()
+        for i, line in enumerate(lines):
+            match = _DECORATOR.match(line)
+            if match is None or "cache=True" not in match["args"] or "inline" in match["args"]:
+                continue
+            if i > 0 and lines[i - 1].startswith("@"):
+                continue  # not the first decorator: co_firstlineno is the first one's line
+            for following in lines[i + 1:i + 6]:
+                found = _DEF.match(following)
+                if found:
+                    kernels.append(Kernel(path, found["name"], i + 1,
+                                          _is_called(found["name"], texts)))
+                    break
+    return kernels
+
+
+def _is_called(name: str, texts: dict[Path, str]) -> bool:
+    calls = re.compile(rf"(?<!def )\b{name}\s*\(")
+    return any(calls.search(text) for text in texts.values())
+
+
+def _numba_version() -> str | None:
+    from importlib import metadata
+
+    try:
+        return metadata.version("numba")
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def _is_fresh(kernel: Kernel, cache_dir: Path | None, version: str | None,
+              digests: dict[Path, bytes]) -> bool:
+    """numba loads an index only if it was written by this numba version for this very source
+    (caching.IndexDataCacheFile._load_index): the version is the first pickle in the file,
+    the source's sha256 digest is stored in it as raw bytes."""
+    try:
+        data = kernel.index_path(cache_dir).read_bytes()
+    except OSError:
+        return False
+    if version is None or not data.startswith(pickle.dumps(version, protocol=-1)):
+        return False
+    if kernel.source not in digests:
+        digests[kernel.source] = hashlib.sha256(kernel.source.read_bytes()).digest()
+    return digests[kernel.source] in data
+
+
+@dataclass(frozen=True)
+class CacheStatus:
+    cache_dir: Path | None
+    cached: list[Kernel]
+    cold: list[Kernel]
+
+    @property
+    def is_cold(self) -> bool:
+        return bool(self.cold)
+
+    @property
+    def total(self) -> int:
+        return len(self.cached) + len(self.cold)
+
+
+def cache_status() -> CacheStatus:
+    """Which engine kernels numba would load from the cache, and which it would compile."""
+    cache_dir = numba_cache_dir()
+    version, digests = _numba_version(), {}
+    cached, cold = [], []
+    for kernel in (k for k in engine_kernels() if k.called):
+        (cached if _is_fresh(kernel, cache_dir, version, digests) else cold).append(kernel)
+    return CacheStatus(cache_dir, cached, cold)
+
+
+# ------------------------------------------------------------------- compile-time estimates
+
+
+def _times_path() -> Path:
+    return cache_root() / COMPILE_TIMES_FILE
+
+
+def record_compile_seconds(seconds: float, kernels: int) -> None:
+    """Remember how long compiling `kernels` kernels took on this machine (for the notice;
+    `propdyn warmup` records it)."""
+    path = _times_path()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"seconds": seconds, "kernels": kernels,
+                                   "when": time.time()}), encoding="utf-8")
+        os.replace(tmp, path)  # atomic: concurrent writers leave one whole file
+    except OSError:
+        pass  # an estimate only
+
+
+def estimated_compile_seconds(status: CacheStatus) -> float:
+    """About how long compiling the cold kernels takes: per kernel, the last compile timed on
+    this machine (else the benchmark's figure), times the kernels still cold."""
+    per_kernel = DEFAULT_COMPILE_SECONDS / max(status.total, 1)
+    try:
+        recorded = json.loads(_times_path().read_text(encoding="utf-8"))
+        if recorded["kernels"] > 0 and recorded["seconds"] > 0:
+            per_kernel = recorded["seconds"] / recorded["kernels"]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return per_kernel * len(status.cold)

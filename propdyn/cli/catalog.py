@@ -8,7 +8,7 @@ import typer
 
 from propdyn.cli.errors import fail_bad_input
 from propdyn.scenarios.errors import ScenarioError
-from propdyn.scenarios.load import builtin_names, builtin_path
+from propdyn.scenarios.builtins import builtin_names, builtin_path
 
 
 def builtin_description(name: str) -> str:

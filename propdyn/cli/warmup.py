@@ -1,0 +1,204 @@
+"""`propdyn warmup`: compile every numerical kernel into the cache ahead of time; and the
+notice shown on a terminal while kernels compile during any command.
+
+The kernels are reached only through the engine's public functions: every built-in scenario,
+cut to WARMUP_DURATION seconds, with each integrator, goes through
+propdyn.engine.simulate.compile_model and simulate (in memory). That compiles exactly the
+specialisations real runs use; afterwards `_jit_cache.cache_status()` must find every cached
+kernel of the engine (tests/cli/test_startup.py), so a kernel these runs do not reach shows up.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import typer
+
+from propdyn import _jit_cache
+
+WARMUP_DURATION = 2.0  # [s] simulated per case (at least)
+BURN_SECONDS = 0.5  # [s] each burn of a case, moved to start at 0.5, 3.5, ... s
+BURN_SPACING = 3.0  # [s] from one burn's start to the next: room for 1 s ramps
+WARMUP_INTEGRATORS = (("dop853", ()), ("rk45", ()), ("rk4", ("simulation.step=0.01",)))
+NOTICE = "compiling numerical kernels, once, about {seconds} s"
+SPINNER_GRACE = 0.25  # [s] between kernels compiled back to back the spinner keeps turning
+
+
+def _console():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+class CompileNotice:
+    """While numba compiles in this process: on a terminal, NOTICE once and a spinner (also
+    under --quiet; never in a pipe or a log). Counts the compilations and their time.
+
+    Cheap when the cache is warm: the cache is checked from its files (no numba import) and
+    nothing else happens. `listen=True` counts compilations whatever the check says."""
+
+    def __init__(self, console=None, listen: bool = False, show: bool = True):
+        self.console = console
+        self.listen = listen
+        self.show = show
+        self.compiled = 0  # numba:compile events: one per kernel (and signature) compiled
+        self.seconds = 0.0  # [s] wall time inside (outermost) compilations
+        self.status: _jit_cache.CacheStatus | None = None
+        self._depth = 0
+        self._started = 0.0
+        self._spinner = None
+        self._spun = False  # the spinner runs for the first burst of compilation only
+        self._last_end = 0.0
+        self._listener = None
+        self._lock = threading.Lock()
+
+    def __enter__(self) -> CompileNotice:
+        self.status = _jit_cache.cache_status()
+        if not (self.status.is_cold or self.listen):
+            return self
+        from numba.core import event
+
+        self._listener = _make_listener(self)
+        event.register("numba:compile", self._listener)
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        if self._listener is not None:
+            from numba.core import event
+
+            event.unregister("numba:compile", self._listener)
+            self._listener = None
+        self._stop_spinner()
+
+    # -- called by the listener (the compiling thread)
+    def started(self) -> None:
+        self._depth += 1
+        if self._depth > 1:
+            return
+        self._started = time.perf_counter()
+        if self.show and not self._spun:
+            self._spun = True
+            self._start_spinner()
+
+    def ended(self) -> None:
+        self.compiled += 1
+        self._depth -= 1
+        if self._depth > 0:
+            return
+        self._last_end = time.perf_counter()
+        self.seconds += self._last_end - self._started
+        if self._spinner is not None:
+            timer = threading.Timer(SPINNER_GRACE, self._stop_if_idle)
+            timer.daemon = True
+            timer.start()
+
+    # -- the terminal
+    def _start_spinner(self) -> None:
+        console = self.console if self.console is not None else _console()
+        if not console.is_terminal:
+            return
+        seconds = _jit_cache.estimated_compile_seconds(self.status)
+        console.print(NOTICE.format(seconds=_round(seconds)), highlight=False)
+        self._spinner = console.status("compiling", spinner="dots")
+        self._spinner.start()
+
+    def _stop_if_idle(self) -> None:
+        if self._depth == 0 and time.perf_counter() - self._last_end >= 0.9 * SPINNER_GRACE:
+            self._stop_spinner()
+
+    def _stop_spinner(self) -> None:
+        with self._lock:
+            spinner, self._spinner = self._spinner, None
+        if spinner is not None:
+            spinner.stop()
+
+
+def _round(seconds: float) -> int:
+    """A figure to the nearest 10 s (5 s below a minute): an estimate, shown as one."""
+    step = 5 if seconds < 60 else 10
+    return max(step, int(round(seconds / step)) * step)
+
+
+def _make_listener(notice: CompileNotice):
+    """A numba event listener (its base class needs numba, imported only when cold)."""
+    from numba.core import event
+
+    class CompileListener(event.Listener):
+        def on_start(self, _event):
+            notice.started()
+
+        def on_end(self, _event):
+            notice.ended()
+
+    return CompileListener()
+
+
+def warmup_cases() -> list[tuple[str, list[str]]]:
+    """(built-in name, --set overrides): every built-in with every integrator, cut short;
+    its burns moved into the short run (BURN_SECONDS each, BURN_SPACING apart)."""
+    import tomllib
+
+    from propdyn.scenarios.builtins import builtin_names, builtin_path
+
+    cases = []
+    for name in builtin_names():
+        burns = tomllib.loads(builtin_path(name).read_text(encoding="utf-8")).get("burn", [])
+        moved = [f"burn[{i}].{field}={value}" for i in range(len(burns)) for field, value in
+                 (("start", BURN_SECONDS + BURN_SPACING * i), ("duration", BURN_SECONDS))]
+        duration = max(WARMUP_DURATION, BURN_SPACING * len(burns) + 1.0)
+        cases += [(name, [f"simulation.duration={duration}",
+                          f'simulation.integrator="{integrator}"', *extra, *moved])
+                  for integrator, extra in WARMUP_INTEGRATORS]
+    return cases
+
+
+def warm_kernels() -> int:
+    """Run every warm-up case (compiling what is not cached); the number of cases run."""
+    from propdyn.engine.simulate import compile_model, simulate
+    from propdyn.scenarios.load import load_scenario
+
+    cases = warmup_cases()
+    for name, overrides in cases:
+        loaded = load_scenario(name, overrides)
+        simulate(compile_model(loaded.scenario, source=loaded.source))
+    return len(cases)
+
+
+def dask_setup(worker=None) -> None:
+    """`dask worker ... --preload propdyn.cli.warmup`: the worker warms the kernels on its
+    machine's cache before it takes runs (nothing to do when that cache is warm)."""
+    if _jit_cache.cache_status().is_cold:
+        warm_kernels()
+
+
+def warmup(
+    check: bool = typer.Option(False, "--check",
+                               help="Only say whether the cache is warm: exit 0 if so, 1 if not."),
+) -> None:
+    """Compile every numerical kernel into the cache now (CI images, cluster nodes)."""
+    before = _jit_cache.cache_status()
+    where = before.cache_dir if before.cache_dir is not None else "__pycache__ beside the sources"
+    typer.echo(f"kernel cache: {where}")
+    typer.echo(f"before: {len(before.cached)} of {before.total} kernels cached")
+    if check:
+        raise typer.Exit(1 if before.is_cold else 0)
+    started = time.perf_counter()
+    with CompileNotice(listen=True) as notice:
+        cases = warm_kernels()
+    elapsed = time.perf_counter() - started
+    after = _jit_cache.cache_status()
+    newly = len(before.cold) - len(after.cold)
+    if newly > 0 and notice.seconds > 0:  # the notice's estimate, next time
+        _jit_cache.record_compile_seconds(notice.seconds, newly)
+    typer.echo(f"ran {cases} short cases (every built-in x {len(WARMUP_INTEGRATORS)} "
+               f"integrators, a few simulated seconds each) in {elapsed:.1f} s; compiled "
+               f"{notice.compiled} kernels ({notice.seconds:.1f} s compiling)")
+    typer.echo(f"after: {len(after.cached)} of {after.total} kernels cached")
+    if after.cold:
+        typer.echo("not reached by the warm-up (compiled by the first run that needs them): "
+                   + ", ".join(k.label for k in after.cold), err=True)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("warmup")(warmup)

@@ -1,0 +1,269 @@
+"""Start-up: what each command imports, the kernel-cache check, the compile notice, warmup.
+
+Imports are checked in a fresh interpreter (sys.modules), never by timing; the notice on a
+real pseudo-terminal (pty) and in a pipe.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pty
+import select
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from console import console_script
+from propdyn import _jit_cache
+from propdyn.cli.app import COMMANDS, load_command
+
+HEAVY = ("numba", "llvmlite", "scipy", "h5py", "matplotlib", "dask")
+REPO = Path(__file__).parents[2]
+
+
+def isolated_env(tmp_path: Path, **extra: str) -> dict[str, str]:
+    """An environment whose caches (kernels, schema) live in tmp_path only."""
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR",)}
+    env.update(PROPDYN_CACHE_DIR=str(tmp_path / "cache"), **extra)
+    return env
+
+
+def modules_after(args: list[str], env: dict[str, str], cwd: Path) -> tuple[set[str], str]:
+    """Run `propdyn ARGS` in a fresh interpreter; the top-level modules it imported."""
+    code = ("import sys, json\n"
+            "from propdyn.cli.app import main\n"
+            f"sys.argv = ['propdyn', *{args!r}]\n"
+            "try:\n    main()\nexcept SystemExit as exc:\n    code = exc.code\n"
+            "else:\n    code = 0\n"
+            "sys.stderr.write('\\nMODULES ' + json.dumps([code, sorted({m.split('.')[0] "
+            "for m in sys.modules})]) + '\\n')\n")
+    done = subprocess.run([sys.executable, "-c", code], env=env, cwd=cwd, capture_output=True,
+                          text=True, timeout=300)
+    tail = done.stderr.rsplit("MODULES ", 1)
+    assert len(tail) == 2, done.stderr
+    exit_code, modules = json.loads(tail[1])
+    assert exit_code in (0, None), done.stderr
+    return set(modules), done.stdout
+
+
+@pytest.mark.parametrize("args", [["--help"], ["--version"], ["list"], ["show", "gps-slosh"],
+                                  ["warmup", "--help"]])
+def test_fast_commands_import_nothing_heavy(args, tmp_path):
+    modules, out = modules_after(args, isolated_env(tmp_path), tmp_path)
+    assert out.strip()
+    assert not modules & {"pydantic", *HEAVY}, sorted(modules & {"pydantic", *HEAVY})
+
+
+def test_schema_is_built_once_then_read_without_pydantic(tmp_path):
+    env = isolated_env(tmp_path)
+    first_modules, first = modules_after(["schema"], env, tmp_path)
+    assert "pydantic" in first_modules  # an empty cache: built from the models
+    modules, second = modules_after(["schema"], env, tmp_path)
+    assert not modules & {"pydantic", *HEAVY}
+    from propdyn.scenarios.schema import scenario_json_schema
+
+    assert json.loads(second) == json.loads(first) == scenario_json_schema()
+    assert second == first
+
+
+def test_validate_imports_no_numerics(tmp_path):
+    modules, out = modules_after(["validate", "gps-slosh"], isolated_env(tmp_path), tmp_path)
+    assert out.strip() == "builtin:gps-slosh: ok"
+    assert not modules & set(HEAVY), sorted(modules & set(HEAVY))
+
+
+@pytest.mark.parametrize("name", sorted({name for name, _, _ in COMMANDS}))
+def test_listed_help_is_the_commands_own(name):
+    """`propdyn --help` shows the table in app.py; it must say what each command says."""
+    listed = {n: text for n, _, text in COMMANDS}[name]
+    own = load_command(name).help.split("\n\n")[0]
+    assert " ".join(own.split()) == listed
+
+
+def test_help_lists_every_command_and_unknown_commands_still_fail(tmp_path):
+    listing = subprocess.run([console_script(), "--help"], capture_output=True, text=True,
+                             cwd=tmp_path, env=isolated_env(tmp_path), timeout=120)
+    assert listing.returncode == 0
+    for name, _, _ in COMMANDS:
+        assert f" {name} " in listing.stdout
+    typo = subprocess.run([console_script(), "lst"], capture_output=True, text=True,
+                          cwd=tmp_path, env=isolated_env(tmp_path), timeout=120)
+    assert typo.returncode == 2 and "No such command" in typo.stderr and "list" in typo.stderr
+
+
+# ------------------------------------------------------------------ the kernel-cache check
+
+
+def test_kernels_found_in_the_sources_are_numbas_cached_dispatchers():
+    """Every cached dispatcher of the engine is found, and its index file is where numba
+    itself (numba.core.caching) puts it, for the cache folder configured."""
+    import importlib
+    import inspect
+
+    from numba.core.registry import CPUDispatcher
+
+    cache_dir = _jit_cache.numba_cache_dir()
+    found = {(k.source, k.name): k for k in _jit_cache.engine_kernels()}
+    dispatchers = {}
+    for path in sorted(_jit_cache.ENGINE_DIR.rglob("*.py")):
+        module = importlib.import_module(
+            "propdyn." + path.relative_to(_jit_cache.PACKAGE_DIR).with_suffix("")
+            .as_posix().replace("/", "."))
+        for name, obj in vars(module).items():
+            if (isinstance(obj, CPUDispatcher) and obj._cache.__class__.__name__ == "FunctionCache"
+                    and obj.targetoptions.get("inline", "never") == "never"
+                    and Path(inspect.getfile(obj.py_func)) == path):
+                dispatchers[(path, name)] = obj
+    assert len(found) > 10
+    assert set(found) == set(dispatchers)
+    for key, kernel in found.items():
+        assert kernel.index_path(cache_dir) == Path(dispatchers[key]._cache._cache_path) / \
+            dispatchers[key]._cache._cache_file._index_name
+
+
+TRIVIAL_KERNEL = "from numba import njit\n\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
+
+
+def test_a_compiled_kernel_is_fresh_until_its_source_changes(tmp_path):
+    engine = tmp_path / "src" / "engine"
+    engine.mkdir(parents=True)
+    source = engine / "trivial.py"
+    source.write_text(TRIVIAL_KERNEL)
+    cache = tmp_path / "numba"
+    [kernel] = _jit_cache.engine_kernels(engine)
+    version = _jit_cache._numba_version()
+    assert not _jit_cache._is_fresh(kernel, cache, version, {})
+    subprocess.run([sys.executable, "-c", "import trivial; trivial.twice(2)"], check=True,
+                   cwd=engine, env={**os.environ, "NUMBA_CACHE_DIR": str(cache)}, timeout=300)
+    assert _jit_cache._is_fresh(kernel, cache, version, {})
+    assert not _jit_cache._is_fresh(kernel, cache, "0.0.0", {})  # another numba
+    source.write_text(TRIVIAL_KERNEL.replace("2 * x", "x + x"))  # same lines, new source
+    assert not _jit_cache._is_fresh(kernel, cache, version, {})
+
+
+def test_cache_location_settable(tmp_path, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setenv("PROPDYN_CACHE_DIR", str(tmp_path / "mine"))
+    assert _jit_cache.numba_cache_dir().parent == tmp_path / "mine" / "numba"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba-own"))
+    assert _jit_cache.numba_cache_dir() == tmp_path / "numba-own"  # the user's wins
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "")
+    assert _jit_cache.numba_cache_dir() is None  # numba's own __pycache__ beside the sources
+
+
+def test_estimate_scales_the_time_recorded_here(tmp_path, monkeypatch):
+    monkeypatch.setenv("PROPDYN_CACHE_DIR", str(tmp_path))
+    kernels = _jit_cache.engine_kernels()
+    status = _jit_cache.CacheStatus(None, kernels[:10], kernels[10:])
+    default = _jit_cache.estimated_compile_seconds(status)
+    assert default == pytest.approx(_jit_cache.DEFAULT_COMPILE_SECONDS * (len(kernels) - 10)
+                                    / len(kernels))
+    _jit_cache.record_compile_seconds(60.0, 30)
+    assert _jit_cache.estimated_compile_seconds(status) == pytest.approx(2.0 * (len(kernels) - 10))
+
+
+# ----------------------------------------------------------------------------- the notice
+
+
+def run_on_pty(argv: list[str], env: dict[str, str], cwd: Path,
+               timeout: float = 900) -> tuple[int, str]:
+    """Run argv with a pseudo-terminal as stdin/stdout/stderr; its exit code and output."""
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: exec at once
+        os.chdir(cwd)
+        os.execve(argv[0], argv, env)
+    chunks, deadline = [], time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([fd], [], [], 1.0)
+        if not ready:
+            continue
+        try:
+            data = os.read(fd, 65536)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    else:
+        os.kill(pid, 9)
+    _, status = os.waitpid(pid, 0)
+    os.close(fd)
+    return os.waitstatus_to_exitcode(status), b"".join(chunks).decode(errors="replace")
+
+
+NOTICE_SCRIPT = """
+from numba import njit
+from propdyn.cli.warmup import CompileNotice
+
+with CompileNotice() as notice:
+    @njit
+    def f(x):
+        return x + 1
+    f(1)
+print("compiled", notice.compiled)
+"""
+
+
+def test_notice_on_a_terminal_only(tmp_path):
+    """A cold cache (empty folder) and a compilation: the notice once on a terminal; in a
+    pipe (logs, CI) nothing, although the compilation is seen."""
+    env = isolated_env(tmp_path, NUMBA_CACHE_DIR=str(tmp_path / "empty"))
+    code, out = run_on_pty([sys.executable, "-c", NOTICE_SCRIPT], env, tmp_path)
+    assert code == 0, out
+    assert out.count("compiling numerical kernels, once, about ") == 1, out
+    assert "compiled 1" in out
+    piped = subprocess.run([sys.executable, "-c", NOTICE_SCRIPT], env=env, cwd=tmp_path,
+                           capture_output=True, text=True, timeout=300)
+    assert piped.returncode == 0, piped.stderr
+    assert "compiling" not in piped.stdout + piped.stderr
+    assert "compiled 1" in piped.stdout
+
+
+def test_no_notice_and_no_numba_import_when_warm(tmp_path, monkeypatch):
+    from propdyn.cli import warmup
+
+    kernels = _jit_cache.engine_kernels()
+    monkeypatch.setattr(_jit_cache, "cache_status",
+                        lambda: _jit_cache.CacheStatus(None, kernels, []))
+    with warmup.CompileNotice() as notice:
+        pass
+    assert notice._listener is None and notice.compiled == 0
+
+
+# ------------------------------------------------------------------------- warmup, slowly
+
+
+@pytest.mark.slow
+def test_two_concurrent_warmups_of_one_empty_cache_then_nothing_compiles(tmp_path):
+    """Two processes warm the same empty cache at once (one on a terminal, one in a pipe):
+    both succeed; the cache then holds every kernel and a third warmup compiles none."""
+    env = isolated_env(tmp_path)
+    assert _cold_count(env) == len(_jit_cache.engine_kernels())
+    piped = subprocess.Popen([console_script(), "warmup"], env=env, cwd=tmp_path,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    code, on_terminal = run_on_pty([console_script(), "warmup"], env, tmp_path)
+    out, err = piped.communicate(timeout=900)
+    assert code == 0, on_terminal
+    assert piped.returncode == 0, err
+    assert on_terminal.count("compiling numerical kernels, once, about ") == 1
+    assert "compiling" not in err and "compiling" not in out
+    for text in (out, on_terminal):
+        assert "after: {0} of {0} kernels cached".format(len(_jit_cache.engine_kernels())) in text
+    again = subprocess.run([console_script(), "warmup"], env=env, cwd=tmp_path,
+                           capture_output=True, text=True, timeout=900)
+    assert again.returncode == 0, again.stderr
+    assert "compiled 0 kernels" in again.stdout, again.stdout
+    assert _cold_count(env) == 0
+    check = subprocess.run([console_script(), "warmup", "--check"], env=env, cwd=tmp_path,
+                           capture_output=True, text=True, timeout=300)
+    assert check.returncode == 0
+
+
+def _cold_count(env: dict[str, str]) -> int:
+    code = "from propdyn import _jit_cache; print(len(_jit_cache.cache_status().cold))"
+    return int(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                              text=True, check=True, timeout=120).stdout)
