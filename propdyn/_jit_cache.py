@@ -42,6 +42,8 @@ COMPILE_TIMES_FILE = "compile-seconds.json"
 # `@njit(...)` or `@numba.njit(...)` with cache=True, then (after other decorators) its def.
 _DECORATOR = re.compile(r"^@(?:numba\.)?n?jit\((?P<args>[^)]*)\)\s*$")
 _DEF = re.compile(r"^def\s+(?P<name>\w+)\s*\(")
+_CALL = re.compile(r"(\w+)\(")
+_DEFINED = re.compile(r"^\s*def (\w+)\(", re.MULTILINE)
 
 
 def _sources_digest(package_dir: Path) -> str:
@@ -103,6 +105,7 @@ class Kernel:
 def engine_kernels(engine_dir: Path = ENGINE_DIR) -> list[Kernel]:
     """Every cached top-level kernel of the engine, found by reading the sources."""
     texts = {path: path.read_text(encoding="utf-8") for path in sorted(engine_dir.rglob("*.py"))}
+    calls = _calls(texts.values())
     kernels = []
     for path, text in texts.items():
         lines = text.splitlines()
@@ -116,17 +119,38 @@ def engine_kernels(engine_dir: Path = ENGINE_DIR) -> list[Kernel]:
                 found = _DEF.match(following)
                 if found:
                     kernels.append(Kernel(path, found["name"], i + 1,
-                                          _is_called(found["name"], texts)))
+                                          calls.get(found["name"], 0) > 0))
                     break
     return kernels
 
 
-def _is_called(name: str, texts: dict[Path, str]) -> bool:
-    calls = re.compile(rf"(?<!def )\b{name}\s*\(")
-    return any(calls.search(text) for text in texts.values())
+def _calls(texts) -> dict[str, int]:
+    """How often each name is called (`name(`, its own `def name(` not counted) in these
+    sources."""
+    counts: dict[str, int] = {}
+    for text in texts:
+        for name in _CALL.findall(text):
+            counts[name] = counts.get(name, 0) + 1
+        for name in _DEFINED.findall(text):
+            counts[name] -= 1
+    return counts
 
 
 def _numba_version() -> str | None:
+    """numba.__version__ without importing numba: its versioneer file, else the metadata."""
+    from importlib import util
+
+    spec = util.find_spec("numba")
+    if spec is None:
+        return None
+    if spec.origin:
+        try:
+            text = (Path(spec.origin).parent / "_version.py").read_text(encoding="utf-8")
+            found = re.search(r'"version":\s*"([^"]+)"', text)
+            if found:
+                return found.group(1)
+        except OSError:
+            pass
     from importlib import metadata
 
     try:

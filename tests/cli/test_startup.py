@@ -234,6 +234,37 @@ def test_no_notice_and_no_numba_import_when_warm(tmp_path, monkeypatch):
     assert notice._listener is None and notice.compiled == 0
 
 
+# ------------------------------------------------------------------------------- warmup
+
+
+def test_every_warmup_case_is_a_valid_scenario():
+    """The warm-up's short cases cover every built-in with every integrator and load."""
+    from propdyn.cli import warmup
+    from propdyn.scenarios.builtins import builtin_names
+    from propdyn.scenarios.load import load_scenario
+
+    cases = warmup.warmup_cases()
+    integrators = {integrator for integrator, _ in warmup.WARMUP_INTEGRATORS}
+    assert {(n, load_scenario(n, o).scenario.simulation.integrator) for n, o in cases} == \
+        {(n, i) for n in builtin_names() for i in integrators}
+
+
+def test_dask_preload_warms_only_a_cold_cache(monkeypatch):
+    from propdyn.cli import warmup
+
+    kernels = _jit_cache.engine_kernels()
+    calls = []
+    monkeypatch.setattr(warmup, "warm_kernels", lambda: calls.append(1))
+    monkeypatch.setattr(_jit_cache, "cache_status",
+                        lambda: _jit_cache.CacheStatus(None, kernels, []))
+    warmup.dask_setup(worker=None)
+    assert calls == []
+    monkeypatch.setattr(_jit_cache, "cache_status",
+                        lambda: _jit_cache.CacheStatus(None, [], kernels))
+    warmup.dask_setup(worker=None)
+    assert calls == [1]
+
+
 # ------------------------------------------------------------------------- warmup, slowly
 
 
@@ -242,7 +273,7 @@ def test_two_concurrent_warmups_of_one_empty_cache_then_nothing_compiles(tmp_pat
     """Two processes warm the same empty cache at once (one on a terminal, one in a pipe):
     both succeed; the cache then holds every kernel and a third warmup compiles none."""
     env = isolated_env(tmp_path)
-    assert _cold_count(env) == len(_jit_cache.engine_kernels())
+    assert _cold_count(env) == _jit_cache.cache_status().total
     piped = subprocess.Popen([console_script(), "warmup"], env=env, cwd=tmp_path,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     code, on_terminal = run_on_pty([console_script(), "warmup"], env, tmp_path)
@@ -250,9 +281,9 @@ def test_two_concurrent_warmups_of_one_empty_cache_then_nothing_compiles(tmp_pat
     assert code == 0, on_terminal
     assert piped.returncode == 0, err
     assert on_terminal.count("compiling numerical kernels, once, about ") == 1
-    assert "compiling" not in err and "compiling" not in out
+    assert "compiling numerical kernels" not in err + out  # not in a pipe
     for text in (out, on_terminal):
-        assert "after: {0} of {0} kernels cached".format(len(_jit_cache.engine_kernels())) in text
+        assert "after: {0} of {0} kernels cached".format(_jit_cache.cache_status().total) in text
     again = subprocess.run([console_script(), "warmup"], env=env, cwd=tmp_path,
                            capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr
