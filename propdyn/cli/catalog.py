@@ -7,12 +7,12 @@ import tomllib
 import typer
 
 from propdyn.cli.errors import fail_bad_input
+from propdyn.scenarios.builtins import builtin_file, builtin_names
 from propdyn.scenarios.errors import ScenarioError
-from propdyn.scenarios.builtins import builtin_names, builtin_path
 
 
 def builtin_description(name: str) -> str:
-    data = tomllib.loads(builtin_path(name).read_text(encoding="utf-8"))
+    data = tomllib.loads(builtin_file(name).read_text(encoding="utf-8"))
     return str(data.get("description", ""))
 
 
@@ -26,11 +26,15 @@ def list_builtins() -> None:
 
 def show_builtin(name: str = typer.Argument(..., help="A name from `propdyn list`.")) -> None:
     """Print a built-in scenario's TOML (a starting point for your own)."""
-    try:
-        text = builtin_path(name).read_text(encoding="utf-8")
-    except ScenarioError as err:
-        fail_bad_input(err)
-    typer.echo(text, nl=False)
+    path = builtin_file(name)
+    if path is None:  # the loader's own error, naming the built-ins (it needs the schema)
+        from propdyn.scenarios.load import builtin_path
+
+        try:
+            path = builtin_path(name)
+        except ScenarioError as err:
+            fail_bad_input(err)
+    typer.echo(path.read_text(encoding="utf-8"), nl=False)
 
 
 def register(app: typer.Typer) -> None:

@@ -2,7 +2,7 @@
 notice shown on a terminal while kernels compile during any command.
 
 The kernels are reached only through the engine's public functions: every built-in scenario,
-cut to WARMUP_DURATION seconds, with each integrator, goes through
+cut to a few simulated seconds, with each integrator, goes through
 propdyn.engine.simulate.compile_model and simulate (in memory). That compiles exactly the
 specialisations real runs use; afterwards `_jit_cache.cache_status()` must find every cached
 kernel of the engine (tests/cli/test_startup.py), so a kernel these runs do not reach shows up.
@@ -139,11 +139,11 @@ def warmup_cases() -> list[tuple[str, list[str]]]:
     its burns moved into the short run (BURN_SECONDS each, BURN_SPACING apart)."""
     import tomllib
 
-    from propdyn.scenarios.builtins import builtin_names, builtin_path
+    from propdyn.scenarios.builtins import builtin_file, builtin_names
 
     cases = []
     for name in builtin_names():
-        burns = tomllib.loads(builtin_path(name).read_text(encoding="utf-8")).get("burn", [])
+        burns = tomllib.loads(builtin_file(name).read_text(encoding="utf-8")).get("burn", [])
         moved = [f"burn[{i}].{field}={value}" for i in range(len(burns)) for field, value in
                  (("start", BURN_SECONDS + BURN_SPACING * i), ("duration", BURN_SECONDS))]
         duration = max(WARMUP_DURATION, BURN_SPACING * len(burns) + 1.0)

@@ -14,6 +14,7 @@ import math
 import re
 import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -32,13 +33,7 @@ from propdyn.scenarios.schema import (
     parse_field_path,
 )
 
-from propdyn.scenarios.builtins import (  # noqa: F401  (re-exported: the loader's API)
-    BUILTIN_PREFIX,
-    _builtin_dir,
-    _no_such_builtin,
-    builtin_names,
-    builtin_path,
-)
+BUILTIN_PREFIX = "builtin:"
 
 
 @dataclass(frozen=True)
@@ -52,6 +47,28 @@ class LoadedScenario:
     def data(self) -> dict[str, Any]:
         """A fresh copy of the raw TOML data, e.g. to disperse or sweep it."""
         return tomllib.loads(self.toml_text)
+
+
+# ------------------------------------------------------------------------------- built-ins
+
+
+def _builtin_dir() -> Path:
+    return Path(str(resources.files("propdyn.scenarios") / "builtin"))
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.stem for p in _builtin_dir().glob("*.toml"))
+
+
+def builtin_path(name: str) -> Path:
+    name = name.removeprefix(BUILTIN_PREFIX)
+    if name not in builtin_names():
+        raise ScenarioError(BUILTIN_PREFIX + name, [Problem("", _no_such_builtin(name))])
+    return _builtin_dir() / f"{name}.toml"
+
+
+def _no_such_builtin(name: str) -> str:
+    return f"no built-in scenario named {name!r} (built-ins: {', '.join(builtin_names())})"
 
 
 # ---------------------------------------------------------------------------------- loading
