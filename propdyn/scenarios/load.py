@@ -1,5 +1,8 @@
 """Read a scenario (a file or a built-in), apply `--set` overrides, validate it.
 
+The field-path language of the overrides is in field_paths.py, the TOML writer that
+re-serialises an overridden scenario in toml_writer.py; both are re-exported here.
+
 Every bad input ends as one `ScenarioError` listing all the problems found, each with its
 TOML path and a reason in plain words. The text actually run is kept (re-serialised as TOML
 when overrides changed it) so that a result file can store it and reproduce the run.
@@ -7,10 +10,7 @@ when overrides changed it) so that a result file can store it and reproduce the 
 
 from __future__ import annotations
 
-import copy
-import datetime
 import hashlib
-import math
 import re
 import tomllib
 from dataclasses import dataclass
@@ -21,17 +21,24 @@ from typing import Any, Iterable
 from pydantic import ValidationError
 
 from propdyn.scenarios.errors import Problem, ScenarioError
+from propdyn.scenarios.field_paths import (  # noqa: F401  (re-exported: the loader's API)
+    ByName,
+    FieldPathError,
+    PathStep,
+    apply_overrides,
+    format_field_path,
+    parse_field_path,
+    parse_toml_value,
+    set_field,
+)
 from propdyn.scenarios.schema import (
     NAME_PATTERN,
     SCENARIO_NAME_PATTERN,
     TANK_MODELS,
-    ByName,
     FieldProblems,
-    PathStep,
     Scenario,
-    format_field_path,
-    parse_field_path,
 )
+from propdyn.scenarios.toml_writer import _toml_value, dump_toml  # noqa: F401  (re-exported)
 
 BUILTIN_PREFIX = "builtin:"
 
@@ -139,114 +146,6 @@ def _mark_override(problem: Problem, set_paths: list[str]) -> Problem:
         if problem.path == path or problem.path.startswith((path + ".", path + "[")):
             return Problem(problem.path, f"{problem.reason} (set by --set)")
     return problem
-
-
-# -------------------------------------------------------------------------------- overrides
-
-
-def apply_overrides(data: dict[str, Any], overrides: Iterable[str],
-                    label: str = "<overrides>") -> tuple[dict[str, Any], list[str]]:
-    """A copy of `data` with each `path=value` applied, and the canonical path of each."""
-    data = copy.deepcopy(data)
-    paths, problems = [], []
-    for override in overrides:
-        try:
-            path_text, value = _split_override(override)
-            paths.append(set_field(data, path_text, value))
-        except FieldPathError as exc:
-            problems.append(Problem(exc.path, f"--set {override!r}: {exc.reason}"))
-    if problems:
-        raise ScenarioError(label, problems)
-    return data, paths
-
-
-class FieldPathError(ValueError):
-    """A field path or value that cannot be applied to the raw data (`path`: how far it got)."""
-
-    def __init__(self, path: str, reason: str):
-        super().__init__(reason)
-        self.path, self.reason = path, reason
-
-
-_BARE_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")
-
-
-def _split_override(override: str) -> tuple[str, Any]:
-    path, sep, text = override.partition("=")
-    if not sep or not path.strip():
-        raise FieldPathError("", "expected PATH=VALUE, e.g. simulation.duration=200")
-    return path.strip(), parse_toml_value(text.strip(), path.strip())
-
-
-def parse_toml_value(text: str, path: str = "") -> Any:
-    """A TOML value; a bare word that is not TOML (rk4) is taken as a string for convenience."""
-    try:
-        parsed = tomllib.loads(f"value = {text}")
-    except tomllib.TOMLDecodeError:
-        if _BARE_WORD.fullmatch(text):
-            return text
-        raise FieldPathError(path, f"{text!r} is not a TOML value") from None
-    if list(parsed) != ["value"]:
-        raise FieldPathError(path, f"{text!r} is not a single TOML value")
-    return parsed["value"]
-
-
-def set_field(data: dict[str, Any], path: str, value: Any) -> str:
-    """Set the field at `path` (syntax of parse_field_path) in raw data; returns the path with
-    names resolved to indices. Missing tables on the way are created; arrays are not."""
-    try:
-        steps = parse_field_path(path)
-    except ValueError as exc:
-        raise FieldPathError(path, str(exc)) from None
-    node, done = data, []
-    for step, following in zip(steps[:-1], steps[1:]):
-        node, resolved = _descend(node, step, isinstance(following, str), done)
-        done.append(resolved)
-    done.append(_assign(node, steps[-1], value, done))
-    return format_field_path(tuple(done))
-
-
-def _descend(node: Any, step: PathStep, table_follows: bool,
-             done: list[PathStep]) -> tuple[Any, PathStep]:
-    if isinstance(step, str):
-        where = format_field_path(tuple(done + [step]))
-        if not isinstance(node, dict):
-            raise FieldPathError(where, f"{format_field_path(tuple(done))} is not a table")
-        if step not in node and not table_follows:
-            raise FieldPathError(where, f"the scenario has no {where}, so it has no elements")
-        child = node.setdefault(step, {})
-        if not isinstance(child, (dict, list)):
-            raise FieldPathError(where, f"{where} is a value, not a table or an array")
-        return child, step
-    index = _index(node, step, done)
-    return node[index], index
-
-
-def _assign(node: Any, step: PathStep, value: Any, done: list[PathStep]) -> PathStep:
-    if isinstance(step, str):
-        if not isinstance(node, dict):
-            raise FieldPathError(format_field_path(tuple(done + [step])),
-                                 f"{format_field_path(tuple(done))} is not a table")
-        node[step] = value
-        return step
-    index = _index(node, step, done)
-    node[index] = value
-    return index
-
-
-def _index(node: Any, step: int | ByName, done: list[PathStep]) -> int:
-    where = format_field_path(tuple(done))
-    if not isinstance(node, list):
-        raise FieldPathError(where, f"{where} is not an array")
-    if isinstance(step, ByName):
-        for index, item in enumerate(node):
-            if isinstance(item, dict) and item.get("name") == step.name:
-                return index
-        raise FieldPathError(where, f"no element of {where} is named {step.name!r}")
-    if step >= len(node):
-        raise FieldPathError(where, f"{where} has {len(node)} element(s); there is no "
-                                    f"{where}[{step}]")
-    return step
 
 
 # ----------------------------------------------------------------- validation error wording
@@ -363,96 +262,3 @@ def _is_emittable(value: Any) -> bool:
     except TypeError:
         return False
     return True
-
-
-# --------------------------------------------------------------------------- TOML emitter
-
-
-def dump_toml(data: dict[str, Any]) -> str:
-    """TOML text that tomllib reads back as `data` exactly (floats keep repr precision).
-
-    Tables become [sections] and arrays of tables [[sections]]; inside an array-of-tables
-    element everything is written inline, which is always valid and keeps each element whole.
-    """
-    lines: list[str] = []
-    _emit_table(lines, (), data)
-    return "\n".join(lines).lstrip("\n") + "\n"
-
-
-def _emit_table(lines: list[str], path: tuple[str, ...], table: dict[str, Any]) -> None:
-    sections = {k: v for k, v in table.items() if _is_table(v) or _is_table_array(v)}
-    for key, value in table.items():
-        if key not in sections:
-            lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
-    for key, value in sections.items():
-        child = path + (key,)
-        if _is_table(value):
-            if not value or any(not (_is_table(v) or _is_table_array(v)) for v in value.values()):
-                lines += ["", f"[{_dotted(child)}]"]
-            _emit_table(lines, child, value)
-        else:
-            for element in value:
-                lines += ["", f"[[{_dotted(child)}]]"]
-                lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in element.items()]
-
-
-def _is_table(value: Any) -> bool:
-    return isinstance(value, dict)
-
-
-def _is_table_array(value: Any) -> bool:
-    return isinstance(value, (list, tuple)) and bool(value) and all(map(_is_table, value))
-
-
-def _dotted(path: tuple[str, ...]) -> str:
-    return ".".join(_toml_key(k) for k in path)
-
-
-_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
-
-
-def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.fullmatch(key) else _toml_string(key)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return _toml_float(value)
-    if isinstance(value, str):
-        return _toml_string(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        items = ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items())
-        return "{ " + items + " }" if items else "{}"
-    if isinstance(value, (datetime.date, datetime.time)):  # datetime is a date
-        return value.isoformat()
-    raise TypeError(f"cannot write {type(value).__name__} as TOML")
-
-
-def _toml_float(value: float) -> str:
-    if math.isnan(value):
-        return "nan"
-    if math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    return repr(value)  # shortest text that reads back as the same double
-
-
-_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f",
-            "\r": "\\r"}
-
-
-def _toml_string(text: str) -> str:
-    return '"' + "".join(_escape(c) for c in text) + '"'
-
-
-def _escape(char: str) -> str:
-    if char in _ESCAPES:
-        return _ESCAPES[char]
-    if ord(char) < 0x20 or ord(char) == 0x7F:
-        return f"\\u{ord(char):04X}"
-    return char

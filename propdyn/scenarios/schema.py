@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import re
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal, Union
 
@@ -23,6 +22,14 @@ from pydantic import (
     Field,
     Strict,
     model_validator,
+)
+
+from propdyn.scenarios.field_paths import (  # noqa: F401  (re-exported for older imports)
+    ByName,
+    PathStep,
+    field_value,
+    format_field_path,
+    parse_field_path,
 )
 
 G0 = 9.80665  # [m/s^2] standard gravity, in every Isp relation
@@ -545,68 +552,6 @@ class MonteCarlo(StrictModel):
     runs: Annotated[Count, Field(ge=1)]
     seed: Annotated[Count, Field(ge=0)] = 0
     dispersion: list[Dispersion] = Field(default_factory=list)
-
-
-# -------------------------------------------------------------------------- field paths
-
-
-@dataclass(frozen=True)
-class ByName:
-    """A `[name]` selector in a field path: the element of an array whose `name` matches."""
-
-    name: str
-
-
-PathStep = Union[str, int, ByName]
-_SEGMENT = re.compile(r"([A-Za-z0-9_-]+)((?:\[[^\[\]]+\])*)")
-
-
-def parse_field_path(path: str) -> tuple[PathStep, ...]:
-    """`tank[main].r_TB_B[2]` -> ("tank", ByName("main"), "r_TB_B", 2)."""
-    steps: list[PathStep] = []
-    for segment in path.split("."):
-        match = _SEGMENT.fullmatch(segment.strip())
-        if match is None:
-            raise ValueError(f"malformed field path {path!r} (expected e.g. tank[0].mass)")
-        steps.append(match[1])
-        for selector in re.findall(r"\[([^\[\]]+)\]", match[2]):
-            selector = selector.strip()
-            steps.append(int(selector) if selector.isdigit() else ByName(selector))
-    return tuple(steps)
-
-
-def format_field_path(steps: tuple[PathStep, ...]) -> str:
-    text = ""
-    for step in steps:
-        if isinstance(step, str):
-            text += f".{step}" if text else step
-        else:
-            text += f"[{step.name if isinstance(step, ByName) else step}]"
-    return text
-
-
-def field_value(node: Any, path: str) -> Any:
-    """The value at a field path of a validated scenario (LookupError if there is none)."""
-    for step in parse_field_path(path):
-        node = _step_into(node, step)
-    return node
-
-
-def _step_into(node: Any, step: PathStep) -> Any:
-    if isinstance(step, str):
-        if not isinstance(node, BaseModel) or step not in type(node).model_fields:
-            raise LookupError(f"no field {step!r} here")
-        return getattr(node, step)
-    if not isinstance(node, (list, tuple)):
-        raise LookupError("not an array")
-    if isinstance(step, ByName):
-        for item in node:
-            if getattr(item, "name", None) == step.name:
-                return item
-        raise LookupError(f"no element named {step.name!r}")
-    if step >= len(node):
-        raise LookupError(f"index {step} out of range (there are {len(node)})")
-    return node[step]
 
 
 # -------------------------------------------------------------------------------- scenario
