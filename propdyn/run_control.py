@@ -9,6 +9,12 @@ engine turns into a result marked failed with every sample taken so far.
 
 from __future__ import annotations
 
+import os
+import signal
+import threading
+from contextlib import contextmanager
+from typing import Iterator
+
 
 class RunStopped(Exception):
     """The run was asked to stop (interrupted, terminated, out of budget)."""
@@ -42,3 +48,61 @@ def check() -> None:
 def reset() -> None:
     global _request
     _request = None
+
+
+# -- signals -------------------------------------------------------------------------------------
+SIGNAL_NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
+HARD_EXIT_AFTER = 3  # signals: a run that ignores this many requests is left without a result
+
+
+def exit_code_of(signum: int) -> int:
+    """The shell's convention: 128 + the signal number (SIGINT 130, SIGTERM 143)."""
+    return 128 + int(signum)
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    """Only records the request (a Python exception raised while compiled code runs can crash
+    the process); a run that has not stopped after HARD_EXIT_AFTER signals is abandoned."""
+    global _signals_seen
+    _signals_seen += 1
+    name = SIGNAL_NAMES.get(signum, f"signal {signum}")
+    reason = "interrupted (SIGINT)" if signum == signal.SIGINT else f"terminated ({name})"
+    request_stop(reason, exit_code_of(signum))
+    if _signals_seen >= HARD_EXIT_AFTER:
+        os.write(2, f"propdyn: {name} {_signals_seen} times and the run has not stopped; "
+                    "exiting without a result\n".encode())
+        os._exit(exit_code_of(signum))
+
+
+_signals_seen = 0
+
+
+@contextmanager
+def stop_on_signals(signums: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) -> Iterator[None]:
+    """While inside: SIGINT and SIGTERM ask the run to stop (see `_on_signal`). Starts with no
+    request pending; restores the previous handlers after. Main thread only (elsewhere: no-op)."""
+    global _signals_seen
+    reset()
+    _signals_seen = 0
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {signum: signal.signal(signum, _on_signal) for signum in signums}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+class OneShotCheck:
+    """`check()` that raises a pending request once: for hooks the engine may call again
+    while it is already ending the run (its fail path flushes the buffered samples)."""
+
+    def __init__(self) -> None:
+        self.raised = False
+
+    def __call__(self, *args: object) -> None:
+        if not self.raised and _request is not None:
+            self.raised = True
+            raise _request

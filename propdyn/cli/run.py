@@ -1,12 +1,15 @@
 """`propdyn run SCENARIO`: simulate one scenario into a result file (and optionally a report).
 
 Exit codes: 0 complete, 1 failed run (the result file says `failed` and why), 2 bad input
-(nothing is written: the scenario is validated, and the output place checked, first).
+(nothing is written: the scenario is validated, and every output place checked, first),
+130 / 143 interrupted by SIGINT / SIGTERM (a failed result with the samples so far).
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import sys
 import time
 from pathlib import Path
 
@@ -17,8 +20,20 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from propdyn.campaigns.single import MC_RUN_OPTION, select_mc_run
 from propdyn.cli.errors import BAD_INPUT_EXIT, fail_bad_input
 from propdyn.engine.output import RunStats
-from propdyn.results.hdf5 import STATUS_COMPLETE, HDF5Sink, open_result, read_result
-from propdyn.scenarios.errors import ScenarioError
+from propdyn.cli.outputs import available_memory_bytes, free_bytes, report_folder, result_target
+from propdyn.results.hdf5 import (
+    STATUS_COMPLETE,
+    HDF5Sink,
+    OutputPathError,
+    ResultWriteError,
+    estimated_file_bytes,
+    open_result,
+    read_result,
+    sample_count,
+)
+from propdyn.run_control import OneShotCheck, RunStopped, request_stop, stop_on_signals
+from propdyn.run_control import check as check_stop
+from propdyn.scenarios.errors import Problem, ScenarioError
 from propdyn.scenarios.load import LoadedScenario, load_scenario
 
 FAILED_RUN_EXIT = 1
@@ -28,53 +43,91 @@ PROGRESS_DELAY = 1.0  # [s] wall time before a bar appears: short runs stay one 
 def run(
     scenario: str = typer.Argument(..., metavar="SCENARIO",
                                    help="A built-in name (see `propdyn list`) or a TOML file."),
-    output: Path | None = typer.Option(None, "-o", "--output", metavar="OUT.h5",
-                                       help="Result file (default: <name>.h5 in this folder)."),
+    output: str | None = typer.Option(  # str: a trailing "/" (a folder) must survive
+        None, "-o", "--output", metavar="OUT.h5",
+        help="Result file (default: <name>.h5 in this folder); a folder (or a name ending "
+             "in /): <name>.h5 in it."),
     report: Path | None = typer.Option(None, "--report", metavar="DIR",
                                        help="Also write the report (PNG figures + PDF) here."),
     overrides: list[str] = typer.Option([], "--set", metavar="PATH=VALUE",
                                         help="Override a field, e.g. tank[0].mass=30."),
     quiet: bool = typer.Option(False, "--quiet", "-q",
                                help="No progress bar and no summary (errors still shown)."),
+    max_wall: float | None = typer.Option(
+        None, "--max-wall", metavar="SECONDS", min=0.0,
+        help="Stop the run (failed, with its samples so far) after this much wall time."),
     mc_run: int | None = MC_RUN_OPTION,
 ) -> None:
     """Simulate SCENARIO and write its result file."""
+    ignore_file_size_signal()
+    with stop_on_signals():  # from the start: an early Ctrl-C is an exit 130, no traceback
+        _run(scenario, output, report, overrides, quiet, max_wall, mc_run)
+
+
+def _run(scenario, output, report, overrides, quiet, max_wall, mc_run) -> None:
     try:
         loaded = select_mc_run(load_scenario(scenario, overrides), mc_run)
     except ScenarioError as err:
         fail_bad_input(err)
     out = output_path(output, loaded)
-    sink = HDF5Sink(out, loaded.toml_text, loaded.sha256, {"scenario_source": loaded.source})
+    if report is not None:
+        _usage_guard(report_folder, report)
+    sink = _usage_guard(HDF5Sink, out, loaded.toml_text, loaded.sha256,
+                        {"scenario_source": loaded.source})
     started = time.perf_counter()
-    with RunProgress(enabled=not quiet) as progress:
-        simulate_into(loaded, sink, progress)
-    report_files = write_run_report(out, report, loaded) if report else []
+    with RunProgress(enabled=not quiet, t_end=loaded.scenario.simulation.duration,
+                     max_wall=max_wall) as progress:
+        sink.progress = progress.at
+        stopped = simulate_into(loaded, sink, progress)
+    if sink.status is None:  # no result could be written at all (said already)
+        raise typer.Exit(FAILED_RUN_EXIT)
+    report_files = write_run_report(sink.path, report, loaded) if report and not stopped else []
     if not quiet:
-        print_summary(out, report_files, time.perf_counter() - started)
+        print_summary(sink.path, report_files, time.perf_counter() - started)
     if sink.status != STATUS_COMPLETE:
-        typer.echo(f"run failed: {sink.message} (kept in {out}, status 'failed')", err=True)
+        kept = ("" if sink.replaced_nothing_complete else
+                f"; the complete result already at {out} is untouched")
+        typer.echo(f"run failed: {sink.message} (kept in {sink.path}, status 'failed'{kept})",
+                   err=True)
+        if stopped:
+            exit_now(stopped.exit_code)
         raise typer.Exit(FAILED_RUN_EXIT)
 
 
-def output_path(output: Path | None, loaded: LoadedScenario) -> Path:
+def exit_now(code: int) -> None:
+    """Exit at once after a stop request: the result is closed and the messages flushed;
+    tearing the interpreter down (numba, LLVM) would take most of a second more, and a batch
+    system's grace period after SIGTERM is short."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def output_path(output: str | Path | None, loaded: LoadedScenario) -> Path:
     """The result path, checked before the run so that a bad one costs no simulation."""
-    out = output if output is not None else Path.cwd() / f"{loaded.scenario.name}.h5"
-    if out.is_dir():
-        _bad_output(out, "is a directory; give a file name, e.g. -o run.h5")
-    if not out.parent.is_dir():
-        _bad_output(out, f"folder {out.parent} does not exist")
-    if not os.access(out.parent, os.W_OK):
-        _bad_output(out, f"folder {out.parent} is not writable")
-    return out
+    asked, _ = _usage_guard(result_target, output, loaded.scenario.name)
+    return asked
 
 
-def _bad_output(out: Path, reason: str) -> None:
-    typer.echo(f"{out}: {reason}", err=True)
-    raise typer.Exit(BAD_INPUT_EXIT)
+def _usage_guard(action, *args):
+    """Run `action`; an output place that cannot be had is bad input: exit 2."""
+    try:
+        return action(*args)
+    except OutputPathError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(BAD_INPUT_EXIT) from None
 
 
-def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> None:
-    """Compile and run; any failure after validation ends as a `failed` result file."""
+def ignore_file_size_signal() -> None:
+    """Past `ulimit -f` the kernel sends SIGXFSZ, which kills the process (no result); ignored,
+    the write fails with EFBIG instead and the run ends as a failed result."""
+    if hasattr(signal, "SIGXFSZ"):
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+
+def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStopped | None:
+    """Compile and run; any failure after validation ends as a `failed` result file. Returns
+    the stop request (signal, budget) that ended the run, if one did."""
     from propdyn.engine.simulate import compile_model, simulate  # heavy (numba): only for run
 
     try:
@@ -82,19 +135,63 @@ def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> None:
     except ScenarioError as err:  # physically impossible, found while compiling: bad input
         fail_bad_input(err)
     except Exception as exc:  # a valid scenario the engine cannot build: a failed run
-        sink.fail(f"{type(exc).__name__}: {exc}", RunStats(), {})
-        return
+        _fail_if_open(sink, f"{type(exc).__name__}: {exc}")
+        return None
+    check_output_size(model, loaded, sink.path)
     try:
+        check_stop()  # a signal while loading or compiling: a failed result, no samples
         simulate(model, sink, progress=progress)
-    except KeyboardInterrupt:
-        _fail_if_open(sink, "interrupted by the user")
+    except RunStopped as stop:
+        _fail_if_open(sink, stop.reason)
+        return stop
+    except ResultWriteError as exc:
+        _fail_if_open(sink, str(exc.strerror))
     except Exception as exc:  # simulate has already marked the file failed; say so
         _fail_if_open(sink, f"{type(exc).__name__}: {exc}")
+    return None
+
+
+def check_output_size(model, loaded: LoadedScenario, out: Path) -> None:
+    """Refuse (exit 2) a run whose samples cannot be stored on the result's disk, or whose
+    time grid cannot be held in memory: the figures in the message."""
+    from propdyn.engine.series import series_layout
+
+    simulation = loaded.scenario.simulation
+    samples = sample_count(simulation.duration, simulation.output_interval)
+    size = estimated_file_bytes(series_layout(model), samples)
+    free = free_bytes(out.parent)
+    problems = []
+    if size > free:
+        problems.append(f"{samples:.4g} samples would take up to {_bytes(size)}; the disk of "
+                        f"{out.parent} has {_bytes(free)} free")
+    memory, needed = available_memory_bytes(), GRID_BYTES_PER_SAMPLE * samples
+    if memory is not None and needed > memory:
+        problems.append(f"the time grid of {samples:.4g} samples needs {_bytes(needed)} of "
+                        f"memory; {_bytes(memory)} is available")
+    if problems:
+        fail_bad_input(ScenarioError(loaded.source, [
+            Problem("simulation.output_interval", f"{p}: raise output_interval or shorten "
+                                                  "the duration") for p in problems]))
+
+
+GRID_BYTES_PER_SAMPLE = 24  # the engine's sample times: arange, append and unique (3 doubles)
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} PiB"
 
 
 def _fail_if_open(sink: HDF5Sink, message: str) -> None:
-    if not sink.closed:
+    if sink.closed:
+        return
+    try:
         sink.fail(message, RunStats(), {})
+    except ResultWriteError as exc:
+        typer.echo(f"run failed: {message}; {exc.strerror}", err=True)
 
 
 def write_run_report(out: Path, report_dir: Path, loaded: LoadedScenario) -> list[Path]:
@@ -106,12 +203,20 @@ def write_run_report(out: Path, report_dir: Path, loaded: LoadedScenario) -> lis
 
 class RunProgress:
     """A rich progress bar on stderr, shown only on a terminal and once a run has lasted
-    PROGRESS_DELAY seconds; called by the engine as progress(t_now, t_end)."""
+    PROGRESS_DELAY seconds; called by the engine as progress(t_now, t_end) at segment ends and
+    by the result file's writer with the time of each block of samples (`at`), so it moves
+    during a long coast. Both calls also honour a stop request (signal, --max-wall): they run
+    in Python between the engine's compiled calls, where raising RunStopped is safe."""
 
-    def __init__(self, enabled: bool = True, console: Console | None = None):
+    def __init__(self, enabled: bool = True, console: Console | None = None,
+                 t_end: float | None = None, max_wall: float | None = None):
         self.console = console or Console(stderr=True)
         self.enabled = enabled and self.console.is_terminal
         self.started = time.perf_counter()
+        self.t_end = t_end
+        self.t_now = 0.0
+        self.max_wall = max_wall
+        self._check = OneShotCheck()
         self._bar: Progress | None = None
         self._task = None
 
@@ -123,13 +228,22 @@ class RunProgress:
             self._bar.stop()
 
     def __call__(self, t_now: float, t_end: float) -> None:
-        if not self.enabled:
+        self.t_end = t_end
+        self.at(t_now)
+
+    def at(self, t_now: float) -> None:
+        self.t_now = max(self.t_now, t_now)
+        if self.max_wall is not None and time.perf_counter() - self.started > self.max_wall:
+            request_stop(f"wall-time budget of {self.max_wall:g} s (--max-wall) spent at "
+                         f"t = {self.t_now:.9g} s", FAILED_RUN_EXIT)
+        self._check()
+        if not self.enabled or self.t_end is None:
             return
         if self._bar is None:
             if time.perf_counter() - self.started < PROGRESS_DELAY:
                 return
-            self._start(t_end)
-        self._bar.update(self._task, completed=t_now)
+            self._start(self.t_end)
+        self._bar.update(self._task, completed=self.t_now)
 
     def _start(self, t_end: float) -> None:
         self._bar = Progress(TextColumn("simulating"), BarColumn(),

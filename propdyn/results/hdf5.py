@@ -9,12 +9,25 @@ The writer never holds the run: it buffers at most `buffer_rows` samples, then a
 chunked, compressed, resizable datasets. It writes to a hidden temporary name in the target
 directory and renames it over the final name only when the run has ended (complete or failed),
 so a file at the final name is always whole, and its `status` says how the run ended.
+
+Output places (`check_target`, run before any simulation): a symbolic link is written through
+(its target is replaced, the link stays); a device, FIFO, socket or folder is refused, never
+replaced. A run that fails never replaces a complete result: the failed one is written beside
+it (`<name>.failed.h5`, `HDF5Sink.path` says where). Hidden temporary files left by a killed
+writer (its process is gone) are removed when the next run writes the same name. A write that
+fails (disk full, file size limit) ends the run as a failed result holding no samples, written
+once the partial file is gone.
 """
 
 from __future__ import annotations
 
+import errno
+import hashlib
 import math
 import os
+import re
+import resource
+import stat
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -43,6 +56,8 @@ STAT_ATTRS = ("rhs_evaluations", "steps", "rejected_steps", "wall_seconds", "seg
 # gzip (not lzf) because other tools (MATLAB, HDFView, netCDF readers) all read it.
 COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True,
                "fletcher32": True}  # checksum: a damaged chunk is an error, not bad data
+METADATA_BYTES_PER_DATASET = 4096  # chunk index and attributes added by one append, at most
+CLOSING_RESERVE_BYTES = 256 * 1024  # kept free for closing the file (end attributes, summary)
 CHUNK_BYTES = 64 * 1024  # HDF5 chunk target: big enough to compress, small enough to cache
 
 
@@ -67,10 +82,121 @@ class StoredResult(Result):
         return str(self.attrs.get("scenario_toml", ""))
 
 
+class OutputPathError(Exception):
+    """An output place that cannot be written: names it and why (bad input, exit 2)."""
+
+    def __init__(self, file: str | os.PathLike, reason: str):
+        self.file = str(file)
+        self.reason = reason
+        super().__init__(f"{self.file}: {reason}")
+
+
+PARTIAL_MARK = ".partial-"
+FAILED_SUFFIX = ".failed.h5"
+_NON_REGULAR = ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket"),
+                (stat.S_ISDIR, "a folder"))
+
+
+def name_max(folder: Path) -> int:
+    """The longest file name (bytes) the file system of `folder` takes."""
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        return 255
+
+
+def check_target(path: str | os.PathLike) -> Path:
+    """The file a result at `path` really replaces (a symbolic link is followed), checked:
+    not a device, FIFO, socket or folder; its folder exists and is writable; its name fits
+    the file system. OutputPathError otherwise."""
+    path = Path(path)
+    longest = len(os.fsencode(path.name))
+    if longest > name_max(path.parent if path.parent.is_dir() else Path(".")):
+        raise OutputPathError(path, f"the file name is {longest} bytes long; this file system "
+                                    f"takes at most {name_max(path.parent)}: give a shorter -o")
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as exc:
+        raise OutputPathError(path, f"cannot examine it: {exc.strerror}") from None
+    for is_kind, kind in _NON_REGULAR if mode is not None else ():
+        if is_kind(mode):
+            via = f" (through the link to {target})" if target != path else ""
+            raise OutputPathError(path, f"is {kind}{via}, not a regular file; a result is "
+                                        "never written over it: give a file name")
+    folder = target.parent
+    if not folder.is_dir():
+        raise OutputPathError(path, f"folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputPathError(path, f"folder {folder} is not writable")
+    if mode is not None and not os.access(target, os.W_OK) and not os.access(folder, os.W_OK):
+        raise OutputPathError(path, "is not writable")
+    return target
+
+
 def temporary_path(final: Path, pid: int | None = None) -> Path:
-    """Hidden sibling of `final` (same directory, so the rename is atomic)."""
+    """Hidden sibling of `final` (same directory, so the rename is atomic); a long name is
+    shortened (with a hash of the whole) so that the hidden name fits the file system."""
     pid = os.getpid() if pid is None else pid
-    return final.with_name(f".{final.stem}.partial-{pid}.h5")
+    tail = f"{PARTIAL_MARK}{pid}.h5"
+    room = name_max(final.parent) - len(os.fsencode(tail)) - 1
+    stem = final.stem
+    if len(os.fsencode(stem)) > room:
+        digest = hashlib.sha256(os.fsencode(stem)).hexdigest()[:12]
+        stem = os.fsencode(stem)[:room - 13].decode("utf-8", "ignore") + "-" + digest
+    return final.with_name(f".{stem}{tail}")
+
+
+def stale_partials(final: Path) -> list[Path]:
+    """Hidden temporary files of `final` whose writer process is gone."""
+    pattern = temporary_path(final, 0).name.replace(f"{PARTIAL_MARK}0.h5", f"{PARTIAL_MARK}*.h5")
+    stale = []
+    for partial in final.parent.glob(pattern):
+        pid = partial.name.rsplit(PARTIAL_MARK, 1)[-1].removesuffix(".h5")
+        if pid.isdigit() and int(pid) != os.getpid() and not _process_alive(int(pid)):
+            stale.append(partial)
+    return stale
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def failed_beside(final: Path) -> Path:
+    """Where a failed run goes when `final` holds a complete result."""
+    return final.with_name(final.name.removesuffix(".h5") + FAILED_SUFFIX)
+
+
+def holds_complete_result(path: Path) -> bool:
+    try:
+        with open_result(path):
+            return True
+    except ResultFileError:
+        return False
+
+
+class ResultWriteError(OSError):
+    """Writing the result file failed (disk full, file size limit): the run cannot go on."""
+
+
+def sample_count(duration: float, output_interval: float) -> int:
+    """Samples a run stores: every output_interval from 0, and the end (engine's time grid)."""
+    return int(math.floor(duration / output_interval)) + 2
+
+
+def estimated_file_bytes(layout: dict[str, SeriesSpec], samples: int) -> int:
+    """Upper bound of a result's size (uncompressed doubles): time plus every series."""
+    values = 1 + sum(math.prod(spec.shape) if spec.shape else 1 for spec in layout.values())
+    return 8 * values * samples
 
 
 def chunk_rows(sample_shape: tuple[int, ...]) -> int:
@@ -83,8 +209,11 @@ class HDF5Sink:
 
     def __init__(self, path: str | os.PathLike, scenario_toml: str, scenario_sha256: str,
                  extra_attrs: dict[str, object] | None = None, buffer_rows: int = 4096):
-        self.path = Path(path)
+        self.requested_path = Path(path)  # where the caller asked for the result
+        self.path = check_target(self.requested_path)  # where it goes (a link: its target)
         self.temp_path = temporary_path(self.path)
+        self.replaced_nothing_complete = True  # False: a failed run went beside a complete one
+        self.progress = None  # optional callable(t): told the time of each sample appended
         self._root_attrs = {
             "propdyn_version": __version__,
             "format": FORMAT,
@@ -100,6 +229,9 @@ class HDF5Sink:
         self._buffered = 0
         self.status: str | None = None  # None until begin; then running, complete or failed
         self.message = ""  # why the run failed, once it has
+        self._write_error: OSError | None = None  # the file on disk is not to be trusted
+        self._out_of_room: OSError | None = None  # no more samples fit; the file is whole
+        self._last_time = 0.0  # of the last sample on disk
 
     @property
     def closed(self) -> bool:
@@ -117,6 +249,10 @@ class HDF5Sink:
 
     def append(self, time: np.ndarray, data: dict[str, np.ndarray]) -> None:
         time = np.asarray(time, dtype=float).reshape(-1)
+        if self.progress is not None and len(time):
+            self.progress(float(time[-1]))  # may raise RunStopped: nothing is half-done yet
+        if self._write_error is not None or self._out_of_room is not None:
+            raise self._write_error or self._out_of_room
         chunk = {name: self._checked(name, data, len(time)) for name in self._layout}
         self._buffer.append((time, chunk))
         self._buffered += len(time)
@@ -131,6 +267,8 @@ class HDF5Sink:
 
     # -- internals -----------------------------------------------------------------------------
     def _open(self) -> None:
+        for partial in stale_partials(self.path):  # a killed writer's: never a result
+            partial.unlink(missing_ok=True)
         # track_order: readers list the series in the order the engine announced them
         self._file = h5py.File(self.temp_path, "w", track_order=True)
         self._file.attrs.update(self._root_attrs)
@@ -164,14 +302,54 @@ class HDF5Sink:
         return values
 
     def _flush_buffer(self) -> None:
+        """Append the buffered samples, if the file has room for them: past a file size
+        limit or a full disk, HDF5 fails inside its caches (errors while closing, then a
+        crash), so the room is checked first and the run stops with the file still whole."""
         if not self._buffer:
             return
         time = np.concatenate([t for t, _ in self._buffer])
-        self._extend(TIME, time)
-        for name in self._layout:
-            self._extend(name, np.concatenate([chunk[name] for _, chunk in self._buffer]))
+        values = {name: np.concatenate([chunk[name] for _, chunk in self._buffer])
+                  for name in self._layout}
         self._buffer.clear()
         self._buffered = 0
+        row_bytes = time.itemsize + sum(v[:1].nbytes for v in values.values())
+        overhead = METADATA_BYTES_PER_DATASET * (len(self._layout) + 1) + CLOSING_RESERVE_BYTES
+        room, limit = self._room()
+        rows = len(time) if room >= overhead + row_bytes * len(time) else \
+            max(0, (room - overhead) // row_bytes)  # as many as surely fit (uncompressed)
+        try:
+            if rows:
+                self._write_rows(time[:rows], {k: v[:rows] for k, v in values.items()})
+                self._file.flush()  # on disk now: the next check sees the file's real size
+        except OSError as exc:  # an I/O error all the same: keep the reason
+            self._write_error = ResultWriteError(
+                exc.errno or errno.EIO, f"cannot write the result file {self.temp_path}: "
+                                        f"{_os_reason(exc)}")
+            raise self._write_error from None
+        if rows < len(time):
+            self._out_of_room = ResultWriteError(
+                errno.EFBIG if "ulimit" in limit else errno.ENOSPC,
+                f"stopped at t = {time[rows - 1] if rows else self._last_time:.9g} s, before "
+                f"the result file outgrew {limit} ({_bytes(room)} were left); the samples "
+                "up to then are kept")
+            raise self._out_of_room
+        self._last_time = float(time[-1])
+
+    def _room(self) -> tuple[int, str]:
+        """Bytes the temporary file may still grow by, and what limits it."""
+        size = self.temp_path.stat().st_size
+        found = []
+        soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+        if soft != resource.RLIM_INFINITY:
+            found.append((soft - size, "the file size limit (ulimit -f)"))
+        disk = os.statvfs(self.temp_path.parent)
+        found.append((disk.f_bavail * disk.f_frsize, "the free space of the disk"))
+        return min(found)
+
+    def _write_rows(self, time: np.ndarray, values: dict[str, np.ndarray]) -> None:
+        self._extend(TIME, time)
+        for name, rows in values.items():
+            self._extend(name, rows)
 
     def _extend(self, name: str, values: np.ndarray) -> None:
         dataset = self._file[name]
@@ -182,15 +360,62 @@ class HDF5Sink:
     def _close(self, status: str, message: str, stats: RunStats, summary: dict[str, float]):
         if self.closed:
             raise RuntimeError(f"{self.path}: the run was already closed ({self.status})")
-        if self._file is None:  # failed before begin: still leave a file saying so
+        if status == STATUS_FAILED and self._write_error is None:
+            try:
+                self._flush_buffer()
+            except ResultWriteError:
+                pass
+        if self._out_of_room is not None:
+            status = STATUS_FAILED
+            message = str(self._out_of_room.strerror)  # the cause, whatever the engine says
+        if self._write_error is None:
+            try:
+                self._write_end(status, message, stats, summary)
+            except OSError as exc:
+                self._write_error = ResultWriteError(exc.errno or errno.EIO, _os_reason(exc))
+        if self._write_error is not None:  # what is on disk cannot be trusted: start again
+            status = STATUS_FAILED
+            why = f"the result file could not be written ({self._write_error.strerror})"
+            message = f"{message}; {why}" if message else why
+            self._discard()
+            try:  # a small file without samples; the partial one's space is free again
+                self._write_end(status, message, stats, summary)
+            except OSError as exc:
+                self._discard()
+                self.status, self.message = status, message
+                raise ResultWriteError(exc.errno or errno.EIO, f"{self.path}: no result could "
+                                       f"be written: {_os_reason(exc)}") from None
+        final = self.path
+        if status == STATUS_FAILED and holds_complete_result(final):
+            final = failed_beside(final)
+            self.replaced_nothing_complete = False
+        os.replace(self.temp_path, final)
+        self.path = final
+        self.status, self.message = status, message
+
+    def _write_end(self, status: str, message: str, stats: RunStats, summary) -> None:
+        if self._file is None:  # failed before begin (or discarded): still leave a file
             self._open()
             self._create_dataset(TIME, SeriesSpec((), "s", "simulation time"))
         self._flush_buffer()
         self._write_end_attrs(status, message, stats, summary)
         self._file.flush()
         self._file.close()
-        os.replace(self.temp_path, self.path)
-        self.status, self.message = status, message
+        self._file = None
+
+    def _discard(self) -> None:
+        """Close and remove the temporary file after a write error (its space is freed)."""
+        if self._file is not None:
+            try:
+                self._file.close()
+            except Exception:  # noqa: BLE001 - h5py may fail again on a full disk
+                pass
+            self._file = None
+        self.temp_path.unlink(missing_ok=True)
+        self._write_error = None
+        self._layout = {}
+        self._buffer.clear()
+        self._buffered = 0
 
     def _write_end_attrs(self, status, message, stats: RunStats, summary) -> None:
         attrs = self._file.attrs
@@ -205,6 +430,28 @@ class HDF5Sink:
         group = self._group(SUMMARY_GROUP)  # key figures in the order the engine gives them
         for key, value in summary.items():
             group.attrs[key] = float(value)
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if abs(n) < 1024 or unit == "TiB":
+            return f"{n:.4g} {unit}"
+        n /= 1024
+    return f"{n:.4g} TiB"
+
+
+def _os_reason(exc: OSError) -> str:
+    code = exc.errno
+    if code is None:  # h5py: "... errno = 27, error message = 'File too large' ..."
+        found = re.search(r"errno = (\d+)", str(exc))
+        code = int(found[1]) if found else None
+    if code == errno.EFBIG:
+        return "file too large (the file size limit, ulimit -f, was reached)"
+    if code == errno.ENOSPC:
+        return "no space left on the device"
+    if code == errno.EDQUOT:
+        return "disk quota exceeded"
+    return str(exc)
 
 
 # -- reading ------------------------------------------------------------------------------------

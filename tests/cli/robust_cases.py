@@ -1,0 +1,89 @@
+"""Shared pieces of the robust tier: a small scenario, a console-script runner that can be
+signalled, the engine-hook probe."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import h5py
+from console import console_script
+
+from propdyn.scenarios.toml_writer import dump_toml
+
+ENGINE_DIR = Path(__file__).resolve().parents[2] / "propdyn" / "engine"
+
+
+def engine_checks_run_control() -> bool:
+    """True once the engine calls run_control.check() between its compiled calls (ENGINE's
+    hook); before that a stop request is seen only when Python code runs (a segment's end,
+    a block of samples handed to the result file)."""
+    return any("run_control" in path.read_text(encoding="utf-8")
+               for path in ENGINE_DIR.rglob("*.py"))
+
+
+def coast(duration: float = 20.0, output_interval: float = 0.01, name: str = "coast") -> dict:
+    """A tumbling point mass on a low Earth orbit: no burns, one long segment."""
+    return {
+        "format": 1, "name": name,
+        "simulation": {"duration": duration, "output_interval": output_interval},
+        "environment": {"central_body": "earth"},
+        "initial": {"orbit": {"a": 7.0e6, "e": 0.001, "i_deg": 30.0, "raan_deg": 10.0,
+                              "argp_deg": 20.0, "nu_deg": 0.0},
+                    "attitude": {"omega_BN_B": [0.01, 0.02, 0.03]}},
+        "hub": {"mass": 100.0, "inertia_Bc_B": [[10.0, 0, 0], [0, 12.0, 0], [0, 0, 14.0]]},
+    }
+
+
+def write_scenario(folder: Path, data: dict, name: str = "scenario.toml") -> Path:
+    path = folder / name
+    path.write_text(dump_toml(data), encoding="utf-8")
+    return path
+
+
+def start(*args, cwd: Path, env: dict | None = None) -> subprocess.Popen:
+    return subprocess.Popen([console_script(), *map(str, args)], cwd=cwd, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, **(env or {})})
+
+
+def wait_for_partial(folder: Path, process: subprocess.Popen, timeout: float = 600) -> None:
+    """Until the run has begun writing (its hidden temporary result file exists)."""
+    deadline = time.monotonic() + timeout
+    while not list(folder.glob(".*.partial-*.h5")):
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "the run never started writing"
+        time.sleep(0.02)
+
+
+def wait_for_samples(folder: Path, process: subprocess.Popen, timeout: float = 600) -> None:
+    """Until samples reach the temporary result file (it grows past its first size)."""
+    wait_for_partial(folder, process, timeout)
+    partial = list(folder.glob(".*.partial-*.h5"))[0]
+    first = partial.stat().st_size
+    deadline = time.monotonic() + timeout
+    while partial.exists() and partial.stat().st_size == first:
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "no samples were written"
+        time.sleep(0.02)
+
+
+def signal_and_wait(process: subprocess.Popen, signum: int, timeout: float = 60):
+    """Send `signum`; (seconds until the process ended, stdout, stderr)."""
+    sent = time.monotonic()
+    process.send_signal(signum)
+    out, err = process.communicate(timeout=timeout)
+    return time.monotonic() - sent, out, err
+
+
+def stored(path: Path) -> tuple[str, str, int]:
+    """(status, message, samples) of a result file, read with h5py directly."""
+    with h5py.File(path, "r") as handle:
+        return (str(handle.attrs["status"]), str(handle.attrs["message"]),
+                int(handle["time"].shape[0]))
+
+
+EXIT_OF = {signal.SIGINT: 130, signal.SIGTERM: 143}

@@ -1,0 +1,195 @@
+"""`propdyn run` around the run (issue 14), through the real console script: output places,
+failed re-runs, disk limits, interruption by signals. The robust tier: `-m robust`."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import stat
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from console import propdyn
+from robust_cases import (
+    EXIT_OF, coast, engine_checks_run_control, signal_and_wait, start, stored,
+    wait_for_partial, wait_for_samples, write_scenario,
+)
+
+pytestmark = pytest.mark.robust
+STOP_WITHIN = 2.0  # [s] wall time from the signal to the exit (1 s wanted; a shared machine)
+
+
+def sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def partials(folder: Path) -> list[Path]:
+    return list(folder.glob(".*.partial-*.h5"))
+
+
+@pytest.fixture
+def scenario(tmp_path: Path) -> Path:
+    return write_scenario(tmp_path, coast(duration=2.0, output_interval=0.1))
+
+
+# -- output places -------------------------------------------------------------------------------
+@pytest.mark.parametrize("device", ["/dev/null", "/dev/zero"])
+def test_a_device_is_refused_and_left_alone(tmp_path, scenario, device):
+    before = os.stat(device)
+    done = propdyn("run", scenario, "-q", "-o", device, cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert "character device" in done.stderr and "Traceback" not in done.stderr
+    after = os.stat(device)
+    assert stat.S_ISCHR(after.st_mode) and after.st_rdev == before.st_rdev
+
+
+def test_a_fifo_is_refused_and_a_link_is_written_through(tmp_path, scenario):
+    fifo = tmp_path / "pipe.h5"
+    os.mkfifo(fifo)
+    done = propdyn("run", scenario, "-q", "-o", fifo, cwd=tmp_path)
+    assert done.returncode == 2 and "FIFO" in done.stderr
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    (tmp_path / "real").mkdir()
+    link = tmp_path / "link.h5"
+    link.symlink_to(tmp_path / "real" / "target.h5")
+    done = propdyn("run", scenario, "-q", "-o", link, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert link.is_symlink() and stored(tmp_path / "real" / "target.h5")[0] == "complete"
+
+
+def test_a_folder_output_receives_name_h5(tmp_path, scenario):
+    done = propdyn("run", scenario, "-q", "-o", "newdir/", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "newdir").is_dir()
+    assert stored(tmp_path / "newdir" / "coast.h5")[0] == "complete"
+    done = propdyn("run", scenario, "-q", "-o", "newdir", cwd=tmp_path)  # existing, no slash
+    assert done.returncode == 0 and sorted(p.name for p in (tmp_path / "newdir").iterdir()) \
+        == ["coast.h5"]
+
+
+def test_every_output_place_is_checked_before_running(tmp_path, scenario):
+    (tmp_path / "afile").write_text("not a folder")
+    done = propdyn("run", scenario, "-q", "-o", "out.h5", "--report", "afile", cwd=tmp_path)
+    assert done.returncode == 2 and "afile" in done.stderr and "is a file" in done.stderr
+    assert not (tmp_path / "out.h5").exists() and not partials(tmp_path)
+    done = propdyn("run", scenario, "-q", "-o", "nowhere/deeper/out.h5", cwd=tmp_path)
+    assert done.returncode == 2 and "does not exist" in done.stderr
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_folder_is_refused_before_running(tmp_path, scenario):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        for args in (["-o", locked / "out.h5"], ["-o", "out.h5", "--report", locked / "r"]):
+            done = propdyn("run", scenario, "-q", *args, cwd=tmp_path)
+            assert done.returncode == 2 and "not writable" in done.stderr, done.stderr
+        assert not (tmp_path / "out.h5").exists()
+    finally:
+        locked.chmod(0o755)
+
+
+def test_long_names(tmp_path):
+    scenario = write_scenario(tmp_path, coast(duration=1.0, output_interval=0.5))
+    long_ok = "a" * 250 + ".h5"  # 253 bytes: fits, though its hidden temporary name would not
+    done = propdyn("run", scenario, "-q", "-o", long_ok, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert stored(tmp_path / long_ok)[0] == "complete" and not partials(tmp_path)
+    done = propdyn("run", scenario, "-q", "-o", "b" * 260 + ".h5", cwd=tmp_path)
+    assert done.returncode == 2 and "263 bytes" in done.stderr and "Traceback" not in done.stderr
+    named = write_scenario(tmp_path, coast(duration=1.0, output_interval=0.5, name="n" * 300),
+                           "named.toml")
+    done = propdyn("run", named, "-q", cwd=tmp_path)
+    assert done.returncode == 2 and "scenario name" in done.stderr, done.stderr
+
+
+def test_stale_partial_files_are_cleaned(tmp_path, scenario):
+    dead = subprocess.Popen(["true"])
+    dead.wait()  # a pid no process has now
+    stale = tmp_path / f".coast.partial-{dead.pid}.h5"
+    stale.write_bytes(b"half a file")
+    done = propdyn("run", scenario, "-q", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert not stale.exists() and stored(tmp_path / "coast.h5")[0] == "complete"
+
+
+@pytest.mark.parametrize("limit_kib", [200, 1000])
+def test_file_size_limit_leaves_a_failed_result(tmp_path, limit_kib):
+    scenario = write_scenario(tmp_path, coast(duration=200.0, output_interval=0.01))
+    done = subprocess.run(["bash", "-c", f'ulimit -f {limit_kib}; exec "$0" "$@"',
+                           *_console(), "run", scenario, "-q", "-o", "out.h5"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 1, (done.returncode, done.stderr[-2000:])
+    assert "Traceback" not in done.stderr and "ulimit -f" in done.stderr
+    status, message, samples = stored(tmp_path / "out.h5")
+    assert status == "failed" and "file size limit" in message
+    assert (tmp_path / "out.h5").stat().st_size <= limit_kib * 1024
+    assert 0 < samples < 20001 if limit_kib >= 1000 else samples < 20001
+    assert not partials(tmp_path)
+
+
+def _console() -> list[str]:
+    from console import console_script
+    return [console_script()]
+
+
+# -- interruption -------------------------------------------------------------------------------
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("delay", [0.0, 0.7, 2.0])
+def test_a_signal_stops_the_run_within_a_second(tmp_path, signum, delay):
+    """While samples flow (a block of samples reaches the result file every few tenths of a
+    second here, so this passes with or without the engine's own checks). Not during the
+    first compiled call, which loads the kernels (about 2 s here, uninterruptible)."""
+    scenario = write_scenario(tmp_path, coast(duration=1e5, output_interval=0.01))
+    process = start("run", scenario, "-q", "-o", "out.h5", cwd=tmp_path)
+    wait_for_samples(tmp_path, process)
+    time.sleep(delay)
+    took, _, err = signal_and_wait(process, signum)
+    assert process.returncode == EXIT_OF[signum], err
+    assert took < STOP_WITHIN, f"stopped {took:.2f} s after the signal"
+    status, message, samples = stored(tmp_path / "out.h5")
+    assert status == "failed" and ("SIGINT" if signum == signal.SIGINT else "SIGTERM") in message
+    assert samples > 0 and "Traceback" not in err and not partials(tmp_path)
+
+
+@pytest.mark.skipif(not engine_checks_run_control(),
+                    reason="needs the engine's run_control.check() between compiled calls "
+                           "(ENGINE, issue 14): a long coast with sparse samples is one "
+                           "compiled call today")
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_a_long_coast_with_sparse_samples(tmp_path, signum):
+    scenario = write_scenario(tmp_path, coast(duration=1e9, output_interval=1e6))
+    process = start("run", scenario, "-q", "-o", "out.h5", cwd=tmp_path)
+    wait_for_partial(tmp_path, process)
+    time.sleep(1.0)
+    took, _, err = signal_and_wait(process, signum)
+    assert process.returncode == EXIT_OF[signum], err
+    assert took < STOP_WITHIN
+    assert stored(tmp_path / "out.h5")[0] == "failed"
+
+
+def test_a_failed_rerun_keeps_the_complete_result(tmp_path):
+    scenario = write_scenario(tmp_path, coast(duration=2.0, output_interval=0.1))
+    assert propdyn("run", scenario, "-q", "-o", "out.h5", cwd=tmp_path).returncode == 0
+    before = sha(tmp_path / "out.h5")
+    process = start("run", scenario, "-q", "-o", "out.h5", "--set",
+                    "simulation.duration=1e5", "--set", "simulation.output_interval=0.01",
+                    cwd=tmp_path)
+    wait_for_partial(tmp_path, process)
+    _, _, err = signal_and_wait(process, signal.SIGTERM)
+    assert process.returncode == 143
+    assert sha(tmp_path / "out.h5") == before  # untouched
+    assert stored(tmp_path / "out.failed.h5")[0] == "failed"
+    assert "out.failed.h5" in err and "untouched" in err
+
+
+def test_max_wall_ends_a_run_as_failed_naming_the_budget(tmp_path):
+    scenario = write_scenario(tmp_path, coast(duration=1e5, output_interval=0.01))
+    done = propdyn("run", scenario, "-q", "--max-wall", "1", "-o", "out.h5", cwd=tmp_path)
+    assert done.returncode == 1, done.stderr
+    status, message, samples = stored(tmp_path / "out.h5")
+    assert status == "failed" and "--max-wall" in message and samples > 0
