@@ -8,6 +8,7 @@ A path is dotted keys with `[index]` or `[name]` selectors. `parse_field_path` r
 from __future__ import annotations
 
 import copy
+import difflib
 import re
 import tomllib
 from dataclasses import dataclass
@@ -71,7 +72,9 @@ def _step_into(node: Any, step: PathStep) -> Any:
         for item in node:
             if getattr(item, "name", None) == step.name:
                 return item
-        raise LookupError(f"no element named {step.name!r}")
+        names = [str(getattr(item, "name", "")) for item in node]
+        raise LookupError(f"no element named {step.name!r}{_suggestion(step.name, names)} "
+                          f"(names: {', '.join(names) or 'none'})")
     if step >= len(node):
         raise LookupError(f"index {step} out of range (there are {len(node)})")
     return node[step]
@@ -87,7 +90,7 @@ def apply_overrides(data: dict[str, Any], overrides: Iterable[str],
             path_text, value = _split_override(override)
             paths.append(set_field(data, path_text, value))
         except FieldPathError as exc:
-            problems.append(Problem(exc.path, f"--set {override!r}: {exc.reason}"))
+            problems.append(Problem(exc.path, f"--set {_shortened(override)!r}: {exc.reason}"))
     if problems:
         raise ScenarioError(label, problems)
     return data, paths
@@ -118,10 +121,26 @@ def parse_toml_value(text: str, path: str = "") -> Any:
     except tomllib.TOMLDecodeError:
         if _BARE_WORD.fullmatch(text):
             return text
-        raise FieldPathError(path, f"{text!r} is not a TOML value") from None
+        hint = ""
+        if "," in text and not text.lstrip().startswith(("[", "{", '"', "'")):
+            hint = f"; a list is written in brackets: [{text}]"
+        raise FieldPathError(path, f"{_shortened(text)!r} is not a TOML value{hint}") from None
+    except (RecursionError, ValueError) as exc:
+        from propdyn.scenarios.load import unreadable_toml_reason
+
+        raise FieldPathError(path, unreadable_toml_reason(exc)) from None
     if list(parsed) != ["value"]:
         raise FieldPathError(path, f"{text!r} is not a single TOML value")
     return parsed["value"]
+
+
+def _suggestion(word: str, known: list[str]) -> str:
+    close = difflib.get_close_matches(word, known, n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _shortened(text: str, width: int = 60) -> str:
+    return text if len(text) <= width else text[:width - 3] + "..."
 
 
 def set_field(data: dict[str, Any], path: str, value: Any) -> str:
@@ -175,7 +194,10 @@ def _index(node: Any, step: int | ByName, done: list[PathStep]) -> int:
         for index, item in enumerate(node):
             if isinstance(item, dict) and item.get("name") == step.name:
                 return index
-        raise FieldPathError(where, f"no element of {where} is named {step.name!r}")
+        names = [str(item.get("name")) for item in node if isinstance(item, dict) and "name" in item]
+        raise FieldPathError(where, f"no element of {where} is named {step.name!r}"
+                                    f"{_suggestion(step.name, names)} (names: "
+                                    f"{', '.join(names) or 'none'})")
     if step >= len(node):
         raise FieldPathError(where, f"{where} has {len(node)} element(s); there is no "
                                     f"{where}[{step}]")

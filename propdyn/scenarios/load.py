@@ -10,15 +10,17 @@ when overrides changed it) so that a result file can store it and reproduce the 
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import re
 import tomllib
+import typing
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from propdyn.scenarios.errors import Problem, ScenarioError
 from propdyn.scenarios.field_paths import (  # noqa: F401  (re-exported: the loader's API)
@@ -75,7 +77,14 @@ def builtin_path(name: str) -> Path:
 
 
 def _no_such_builtin(name: str) -> str:
-    return f"no built-in scenario named {name!r} (built-ins: {', '.join(builtin_names())})"
+    return (f"no built-in scenario named {name!r}{did_you_mean(name, builtin_names())} "
+            f"(built-ins: {', '.join(builtin_names())})")
+
+
+def did_you_mean(word: str, known: Iterable[str]) -> str:
+    """"; did you mean 'x'?" for the closest known word, or "" when none is close."""
+    close = difflib.get_close_matches(word, list(known), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 # ---------------------------------------------------------------------------------- loading
@@ -89,8 +98,29 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> LoadedSc
     data, set_paths = apply_overrides(data, overrides, label)
     text = dump_toml(data) if overrides else original
     scenario = scenario_from_data(data, label, set_paths)
+    check_torque_authority(scenario, label)
     digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
     return LoadedScenario(scenario=scenario, toml_text=text, source=label, sha256=digest)
+
+
+def check_torque_authority(scenario: Scenario, label: str) -> None:
+    """`[control] thrusters` must torque about every body axis. The check is the engine's
+    (its compile step, with the mass properties at t = 0); run here, at validation, it is
+    bad input (exit 2) instead of a failed run. Imports the engine only for such scenarios."""
+    if scenario.control is None or not scenario.control.thrusters:
+        return
+    from propdyn.engine.compile import compile_model
+
+    try:
+        compile_model(scenario, source=label)
+    except ValueError as exc:  # the force mapping's: no torque at all about B
+        if "torque" not in str(exc):
+            raise
+        names = ", ".join(scenario.control.thrusters)
+        raise ScenarioError(label, [Problem("control.thrusters", (
+            f"the thrusters {names} cannot produce torque ({exc}); the attitude cannot be "
+            "controlled with them: add or turn thrusters, or leave thrusters empty for an "
+            "ideal torque"))]) from None
 
 
 def _read_source(source: str | Path) -> tuple[str, str]:
@@ -106,7 +136,7 @@ def _read_source(source: str | Path) -> tuple[str, str]:
 
 def _read_text(path: Path, label: str) -> str:
     try:
-        return path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8").removeprefix(BOM)  # editors may write one
     except UnicodeDecodeError as exc:
         raise ScenarioError(label, [Problem("", f"not UTF-8 text ({exc.reason} at byte "
                                                 f"{exc.start})")]) from None
@@ -114,6 +144,7 @@ def _read_text(path: Path, label: str) -> str:
         raise ScenarioError(label, [Problem("", f"cannot read: {exc.strerror}")]) from None
 
 
+BOM = "\ufeff"
 _TOML_POSITION = re.compile(r"^(.*) \(at line (\d+), column (\d+)\)$")
 
 
@@ -122,6 +153,19 @@ def _parse_toml(text: str, label: str) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(label, [Problem("", _syntax_reason(str(exc)))]) from None
+    except (RecursionError, ValueError) as exc:
+        raise ScenarioError(label, [Problem("", unreadable_toml_reason(exc))]) from None
+
+
+def unreadable_toml_reason(exc: Exception) -> str:
+    """What tomllib cannot read although it is TOML: too deep, or too long an integer."""
+    if isinstance(exc, RecursionError):
+        return "arrays or tables nested too deeply to read (a scenario needs at most 3 levels)"
+    digits = re.search(r"limit \((\d+) digits\)", str(exc))
+    if digits:
+        return (f"an integer with more than {digits[1]} digits; no field takes one (numbers "
+                "beyond 1.8e308 are not doubles either)")
+    return f"cannot read this TOML: {exc}"
 
 
 def _syntax_reason(message: str) -> str:
@@ -159,12 +203,47 @@ def _problems_from(exc: ValidationError, data: Any) -> list[Problem]:
         if isinstance(found, FieldProblems):
             entries = [(loc + rel, reason) for rel, reason in found.problems]
         else:
-            entries = [(loc + _extra_loc(error), _reason(error))]
+            reason = _reason(error)
+            if error["type"] == "extra_forbidden":
+                reason += did_you_mean(str(loc[-1]), _known_keys(loc[:-1], data))
+            entries = [(loc + _extra_loc(error), reason)]
         for where, reason in entries:
             problem = Problem(_toml_path(where, data), reason)
             if problem not in problems:
                 problems.append(problem)
     return problems
+
+
+def _known_keys(loc: tuple[Any, ...], data: Any) -> list[str]:
+    """The keys the format allows in the table at `loc` (pydantic's location)."""
+    models: list[type[BaseModel]] = [Scenario]
+    node = data
+    for item in loc:
+        if _is_union_tag(node, item):
+            continue
+        node = _child(node, item)
+        if isinstance(item, int):
+            continue
+        models = [m for model in models if item in model.model_fields
+                  for m in _models_in(model.model_fields[item].annotation)]
+        tag = node.get("model", node.get("distribution")) if isinstance(node, dict) else None
+        tagged = [m for m in models if tag is not None and _tag_of(m) == tag]
+        models = tagged or models
+    return sorted({key for model in models for key in model.model_fields})
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in typing.get_args(annotation) for m in _models_in(arg)]
+
+
+def _tag_of(model: type[BaseModel]) -> Any:
+    for key in ("model", "distribution"):
+        field = model.model_fields.get(key)
+        if field is not None and typing.get_origin(field.annotation) is typing.Literal:
+            return typing.get_args(field.annotation)[0]
+    return None
 
 
 def _extra_loc(error: dict[str, Any]) -> tuple[str, ...]:
@@ -225,6 +304,8 @@ _PATTERNS = {
 
 def _reason(error: dict[str, Any]) -> str:
     kind, ctx, given = error["type"], error.get("ctx") or {}, error.get("input")
+    if kind == "float_type" and isinstance(given, int) and not isinstance(given, bool):
+        return f"{_shown(given)} is beyond the range of a double (about 1.8e308)"
     if kind in _PLAIN_TYPES:
         return _PLAIN_TYPES[kind] + ("" if kind in ("missing", "extra_forbidden")
                                      else f"; got {_shown(given)}")

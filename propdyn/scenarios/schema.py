@@ -164,6 +164,35 @@ def _fmt(values: Any) -> str:
     return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
 
 
+def _within(low: float | None = None, high: float | None = None, why: str = ""):
+    """A bound that numbers can be stated to respect, with the reason for it in the message
+    (what cannot be integrated, sampled or stored)."""
+
+    def check(value: Any) -> Any:
+        if value is None:
+            return value
+        if low is not None and value < low:
+            raise ValueError(f"must be at least {low:g}; got {value:g} ({why})")
+        if high is not None and value > high:
+            raise ValueError(f"must be at most {high:g}; got {value:g} ({why})")
+        return value
+
+    return AfterValidator(check)
+
+
+MIN_RTOL = 1e-14
+MIN_ATOL = 1e-30
+MIN_CONTROL_PERIOD = 1e-4  # [s]
+MAX_SAMPLES = 1_000_000_000  # stored samples per run
+MAX_RK4_STEPS = 10_000_000_000
+MAX_CONTROL_TICKS = 100_000_000
+MAX_EXIT_RADIUS = 100.0  # [m]
+MAX_THRUST = 1e10  # [N]
+MAX_MU = 1e22  # [m^3/s^2]
+MIN_PENDULUM_LENGTH = 1e-4  # [m]
+MIN_TRUNCATION = 0.1  # [sigma]
+MAX_RUNS = 1_000_000
+
 UnitVec3 = Annotated[Vec3, AfterValidator(_unit)]
 RotationMatrix = Annotated[Mat3, AfterValidator(_rotation)]
 InertiaMatrix = Annotated[Mat3, AfterValidator(_inertia)]
@@ -235,8 +264,13 @@ class Simulation(StrictModel):
     duration: Positive = Field(description="[s] simulated time span, from t = 0")
     output_interval: Positive = Field(1.0, description="[s] spacing of the stored time series")
     integrator: Literal["dop853", "rk45", "rk4"] = "dop853"
-    rtol: Positive = Field(1e-10, description="relative tolerance of adaptive integrators")
-    atol: Positive = Field(1e-12, description="absolute tolerance of adaptive integrators")
+    rtol: Annotated[Positive, _within(MIN_RTOL, None, "below 1e-14 a double (precision "
+                                      "2.2e-16) cannot meet it and the step size "
+                                      "collapses")] = Field(
+        1e-10, description="relative tolerance of adaptive integrators")
+    atol: Annotated[Positive, _within(MIN_ATOL, None, "below 1e-30 the error test divides by "
+                                      "numbers near underflow and the step size collapses")] = \
+        Field(1e-12, description="absolute tolerance of adaptive integrators")
     step: Positive | None = Field(None, description="[s] rk4 step; max step for adaptive ones")
     mass_model: Literal["full", "quasi-static"] = "full"
 
@@ -244,13 +278,27 @@ class Simulation(StrictModel):
     def _rk4_needs_a_step(self) -> Simulation:
         if self.integrator == "rk4" and self.step is None:
             raise FieldProblems([(("step",), "required when integrator = \"rk4\"")])
+        problems = []
+        samples = self.duration / self.output_interval
+        if samples > MAX_SAMPLES:
+            problems.append((("output_interval",), (
+                f"{samples:.3g} samples (duration / output_interval) is more than "
+                f"{MAX_SAMPLES:.0e}: the time grid alone would take {24 * samples / 2**30:.3g} "
+                "GiB of memory; raise output_interval")))
+        if self.integrator == "rk4" and self.step is not None and \
+                self.duration / self.step > MAX_RK4_STEPS:
+            problems.append((("step",), f"{self.duration / self.step:.3g} steps of rk4 are more "
+                                        f"than {MAX_RK4_STEPS:.0e}: the run would not end"))
+        _raise_if_any(problems)
         return self
 
 
 class Environment(StrictModel):
     central_body: Literal["earth", "moon", "mars", "sun", "none"] = Field(
         "none", description="fixes mu and radius; \"none\" is free space (no gravity)")
-    mu: Positive | None = Field(None, description="[m^3/s^2] defaults to the body's")
+    mu: Annotated[Positive, _within(None, MAX_MU, "10^22 is 75 000 solar masses; larger values "
+                                    "overflow the gravity terms")] | None = Field(
+        None, description="[m^3/s^2] defaults to the body's")
     radius: Positive | None = Field(None, description="[m] equatorial; defaults to the body's")
     j2: NonNegative = Field(0.0, description="zonal harmonic J2; 0 = point mass")
 
@@ -405,9 +453,13 @@ class Thruster(StrictModel):
     name: Name
     r_NB_B: Vec3 = Field(description="[m] nozzle exit centre from B")
     exhaust_B: UnitVec3 = Field(description="unit exhaust direction; thrust acts opposite")
-    thrust: Positive = Field(description="[N] at full throttle")
+    thrust: Annotated[Positive, _within(None, MAX_THRUST, "300 times a Saturn V first stage; "
+                                        "larger values overflow the mass-flow terms")] = Field(
+        description="[N] at full throttle")
     isp: Positive = Field(description="[s] specific impulse")
-    exit_radius: Positive = Field(description="[m] nozzle exit radius (enters [K])")
+    exit_radius: Annotated[Positive, _within(None, MAX_EXIT_RADIUS, "no nozzle is larger; its "
+                                             "square enters [K] and would overflow")] = Field(
+        description="[m] nozzle exit radius (enters [K])")
     model: Literal["impulsive", "ramping"] = "impulsive"
     ramp_time: Positive | None = Field(None, description="[s] ramping only")
     feed: Feed = Field(description="its column of [A]: share drawn from each tank")
@@ -463,7 +515,9 @@ class Valve(StrictModel):
 class Pendulum(StrictModel):
     name: Name
     mass: Positive = Field(description="[kg]")
-    length: Positive = Field(description="[m]")
+    length: Annotated[Positive, _within(MIN_PENDULUM_LENGTH, None, "a slosh pendulum shorter "
+                                        "than 0.1 mm swings so fast that no step size can "
+                                        "follow it")] = Field(description="[m]")
     r_TB_B: Vec3 = Field(description="[m] d: tank centre, the pendulum pivot, from B")
     p1_B: UnitVec3
     p2_B: UnitVec3
@@ -496,7 +550,9 @@ def _pairs(items: dict) -> list:
 class Control(StrictModel):
     """Flight software: discrete MRP feedback, held between ticks."""
 
-    period: Positive = Field(description="[s] between ticks (zero-order hold)")
+    period: Annotated[Positive, _within(MIN_CONTROL_PERIOD, None, "faster than 10 kHz: each "
+                                        "tick starts a new integration segment")] = Field(
+        description="[s] between ticks (zero-order hold)")
     law: Literal["mrp_feedback"] = "mrp_feedback"
     K: Positive = Field(description="[N m] attitude gain")
     P: PerAxisGain = Field(description="[N m s] rate gain, scalar or per axis (stored per axis)")
@@ -528,7 +584,10 @@ class NormalDispersion(StrictModel):
     field: str = Field(description="scenario path, e.g. tank[0].mass")
     distribution: Literal["normal"]
     sigma: PositiveScalarOrVec3 = Field(description="nominal + N(0, sigma) per component")
-    limit: Positive | None = Field(None, description="truncate at +-limit sigmas")
+    limit: Annotated[Positive, _within(MIN_TRUNCATION, None, "narrower than 0.1 sigma, fewer "
+                                       "than 8 % of the draws fall inside and rejection "
+                                       "sampling may not end")] | None = Field(
+        None, description="truncate at +-limit sigmas")
 
 
 class UniformDispersion(StrictModel):
@@ -549,7 +608,8 @@ Dispersion = Annotated[Union[NormalDispersion, UniformDispersion],
 
 
 class MonteCarlo(StrictModel):
-    runs: Annotated[Count, Field(ge=1)]
+    runs: Annotated[Count, Field(ge=1), _within(None, MAX_RUNS, "each run is a result file and "
+                                                "a table row, all planned up front")]
     seed: Annotated[Count, Field(ge=0)] = 0
     dispersion: list[Dispersion] = Field(default_factory=list)
 
@@ -681,6 +741,11 @@ def _control_thrusters(s: Scenario) -> list[tuple[Loc, str]]:
         return []
     thrusters = {t.name for t in s.thruster}
     problems = []
+    ticks = s.simulation.duration / s.control.period
+    if ticks > MAX_CONTROL_TICKS:
+        problems.append((("control", "period"), f"{ticks:.3g} control ticks (duration / "
+                                                f"period) are more than {MAX_CONTROL_TICKS:.0e}: "
+                                                "the run would not end"))
     for index, name in enumerate(s.control.thrusters):
         if name not in thrusters:
             problems.append((("control", "thrusters", index),
@@ -693,7 +758,10 @@ def _control_thrusters(s: Scenario) -> list[tuple[Loc, str]]:
 def _orbit_fits_environment(s: Scenario) -> list[tuple[Loc, str]]:
     orbit, env = s.initial.orbit, s.environment
     if orbit is None:
-        return []
+        if env.central_body == "none":
+            return []
+        return [(("initial", "orbit"), f"required with central_body = \"{env.central_body}\" "
+                                       "(without it B would start at the body's centre)")]
     if env.central_body == "none":
         if orbit.uses_elements:  # free space: a position and velocity are fine, elements are not
             return [(("initial", "orbit"), "orbital elements need a central body: set "
@@ -710,7 +778,16 @@ def _orbit_fits_environment(s: Scenario) -> list[tuple[Loc, str]]:
 
 
 def _velocity_needs_orbit(s: Scenario) -> list[tuple[Loc, str]]:
-    if s.initial.orbit is not None:
+    orbit = s.initial.orbit
+    if orbit is not None and not orbit.uses_elements and not any(orbit.v_BN_N):
+        reason = ("needs a velocity: initial.orbit.v_BN_N is zero, so the velocity direction "
+                  "is undefined at the start")
+        problems = [(("burn", i, "attitude"), reason)
+                    for i, b in enumerate(s.burn) if b.attitude == "velocity"]
+        if s.control is not None and s.control.reference == "velocity":
+            problems.append((("control", "reference"), reason))
+        return problems
+    if orbit is not None:
         return []
     reason = "needs an [initial.orbit] (the velocity and the nadir are undefined otherwise)"
     problems = [(("burn", i, "attitude"), reason)
