@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import typer
 
+from propdyn.cli.errors import BAD_INPUT_EXIT
 from propdyn.cli.report import fail_unreadable
 from propdyn.results.compare import (
     DEFAULT_ATOL, DEFAULT_RTOL, ComparisonReport, DatasetComparison, compare_results,
@@ -28,6 +30,10 @@ def compare(
 
     Exit 2: a file is unreadable or not a complete run.
     """
+    for flag, value in (("--rtol", rtol), ("--atol", atol)):
+        if not math.isfinite(value) or value < 0:
+            typer.echo(f"error: {flag} must be a finite number >= 0; got {value}", err=True)
+            raise typer.Exit(BAD_INPUT_EXIT)
     try:
         comparison = compare_results(a, b, rtol=rtol, atol=atol)
     except ResultFileError as err:

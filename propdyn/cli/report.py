@@ -8,7 +8,8 @@ from typing import NoReturn
 import typer
 
 from propdyn.cli.errors import BAD_INPUT_EXIT
-from propdyn.results.hdf5 import ResultFileError, read_result
+from propdyn.cli.outputs import report_folder
+from propdyn.results.hdf5 import OutputPathError, ResultFileError, read_result
 
 
 def fail_unreadable(err: ResultFileError) -> NoReturn:
@@ -22,6 +23,7 @@ def report(
     out_dir: Path | None = typer.Option(None, "-o", "--output", metavar="DIR",
                                         help="Folder for the report (default: <RESULT>-report)."),
     title: str | None = typer.Option(None, help="Report title (default: the scenario name)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No message unless an error."),
 ) -> None:
     """Write one PNG per figure and report.pdf (failed runs too: their data up to the end)."""
     from propdyn.reports.document import write_report  # matplotlib: only when needed
@@ -32,7 +34,14 @@ def report(
         fail_unreadable(err)
     out_dir = out_dir if out_dir is not None else result_file.with_name(
         f"{result_file.stem}-report")
+    try:  # before drawing anything: `-o RESULT.h5` (a file) or a read-only folder is exit 2
+        report_folder(out_dir)
+    except OutputPathError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(BAD_INPUT_EXIT) from None
     written = write_report(result, out_dir, title)
+    if quiet:
+        return
     if result.status != "complete":
         typer.echo(f"note: {result_file} is a {result.status} run: {result.message}", err=True)
     typer.echo(f"{len(written) - 1} figures + {written[-1].name} in {out_dir}")

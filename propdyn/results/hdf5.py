@@ -522,15 +522,23 @@ def _open_hdf5(path: Path) -> h5py.File:
 def _validated(path: Path, handle: h5py.File, allow_failed: bool) -> ResultFile:
     try:
         attrs = _root_attrs(path, handle)
+        _check_root_types(path, attrs)
         _check_status(path, attrs, allow_failed)
         layout = _layout(path, handle)
+        _check_summary(path, handle)
     except (OSError, RuntimeError, KeyError) as exc:  # damaged metadata inside a valid header
         raise ResultFileError(path, f"corrupt result file: {exc}") from None
     return ResultFile(path, handle, attrs, layout)
 
 
 def _root_attrs(path: Path, handle: h5py.File) -> dict[str, object]:
-    attrs = {key: _plain(value) for key, value in handle.attrs.items()}
+    attrs = {}
+    for key, value in handle.attrs.items():
+        try:
+            attrs[key] = _plain(value)
+        except UnicodeDecodeError as exc:
+            raise ResultFileError(path, f"root attribute {key!r} is not UTF-8 text "
+                                        f"({exc.reason} at byte {exc.start})") from None
     missing = [key for key in REQUIRED_ROOT_ATTRS if key not in attrs]
     if missing:
         raise ResultFileError(path, "not a propdyn result file: missing root attribute(s) "
@@ -539,6 +547,57 @@ def _root_attrs(path: Path, handle: h5py.File) -> dict[str, object]:
         raise ResultFileError(path, f"unsupported result format {attrs['format']!r} "
                                     f"(this propdyn reads format {FORMAT})")
     return attrs
+
+
+_ROOT_TYPES = {  # attribute: (accepted Python types, what the layout says)
+    "propdyn_version": (str, "text"), "scenario_toml": (str, "text"),
+    "scenario_sha256": (str, "text"), "created_utc": (str, "text"), "status": (str, "text"),
+    "message": (str, "text"), "format": (int, "an integer"),
+    "rhs_evaluations": (int, "an integer"), "steps": (int, "an integer"),
+    "rejected_steps": (int, "an integer"), "segments": (int, "an integer"),
+    "wall_seconds": ((int, float), "a number"),
+}
+STATUSES = (STATUS_RUNNING, STATUS_COMPLETE, STATUS_FAILED)
+
+
+def _check_root_types(path: Path, attrs: dict[str, object]) -> None:
+    for key, (types, words) in _ROOT_TYPES.items():
+        value = attrs.get(key)
+        if key in attrs and (not isinstance(value, types) or isinstance(value, bool)):
+            raise ResultFileError(path, f"root attribute {key!r} must be {words} (docs/results.md);"
+                                        f" it is {_shown(value)}")
+    if attrs["status"] not in STATUSES:
+        raise ResultFileError(path, f"root attribute 'status' is {attrs['status']!r}; expected "
+                                    f"one of {', '.join(STATUSES)}")
+
+
+def _check_summary(path: Path, handle: h5py.File) -> None:
+    group = handle.get(SUMMARY_GROUP)
+    if group is None:
+        return
+    if not isinstance(group, h5py.Group):
+        raise ResultFileError(path, f"/{SUMMARY_GROUP} must be a group")
+    for key, value in group.attrs.items():
+        value = np.asarray(value)
+        if value.shape != () or value.dtype.kind not in "fiu":
+            raise ResultFileError(path, f"summary attribute {key!r} must be a number; it is "
+                                        f"{_shown(_plain(value[()] if value.shape == () else value))}")
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _expected_sample_shape(name: str) -> tuple[int, ...] | None:
+    """The shape of one sample that a series' name implies (notation of docs/results.md):
+    inertia matrices 3x3, frame-suffixed vectors and MRPs 3; None: not implied."""
+    leaf = name.rsplit("/", 1)[-1]
+    if leaf.startswith("inertia"):
+        return (3, 3)
+    if leaf.startswith("sigma_") or leaf.endswith(("_B", "_N")):
+        return (3,)
+    return None
 
 
 def _check_status(path: Path, attrs: dict[str, object], allow_failed: bool) -> None:
@@ -562,6 +621,13 @@ def _layout(path: Path, handle: h5py.File) -> dict[str, SeriesSpec]:
         if dataset.ndim == 0 or dataset.shape[0] != n:
             raise ResultFileError(path, f"dataset /{name} has shape {dataset.shape}: its first "
                                         f"axis must be time ({n} samples)")
+        if dataset.dtype.kind not in "fiu":
+            raise ResultFileError(path, f"dataset /{name} holds {dataset.dtype} values, not "
+                                        "numbers")
+        expected = _expected_sample_shape(name) if name != TIME else ()
+        if expected is not None and tuple(dataset.shape[1:]) != expected:
+            raise ResultFileError(path, f"dataset /{name} has shape {dataset.shape}; the layout "
+                                        f"wants {(n, *expected)}")
         if name != TIME:
             layout[name] = SeriesSpec(tuple(dataset.shape[1:]), str(_plain(dataset.attrs["units"])),
                                       str(_plain(dataset.attrs.get("description", ""))))
