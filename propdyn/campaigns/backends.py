@@ -36,10 +36,29 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+STOP_SIGNAL_OF = {signal.SIGINT: signal.SIGUSR1, signal.SIGTERM: signal.SIGTERM}
+REASON_OF = {signal.SIGUSR1: ("interrupted (SIGINT)", 130),
+             signal.SIGTERM: ("terminated (SIGTERM)", 143)}
+
+
+def _request_stop(signum: int, frame: Any) -> None:
+    """In a worker: the run in progress stops (failed, its samples kept) at the engine's
+    next check; nothing is raised here (compiled code may be running)."""
+    from propdyn import run_control
+
+    run_control.request_stop(*REASON_OF[signum])
+
+
 def _worker_setup() -> None:
     """In each pool process: a Ctrl-C at the terminal reaches the whole process group, but
-    only the campaign decides what an interruption does (let the runs finish, or cancel)."""
+    only the campaign decides what an interruption does: it sends SIGUSR1 (for a SIGINT) or
+    SIGTERM, and the run in progress ends as a failed result with its samples. SIGXFSZ is
+    ignored: past `ulimit -f` the write fails and the run ends failed, not the process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in REASON_OF:
+        signal.signal(signum, _request_stop)
+    if hasattr(signal, "SIGXFSZ"):
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 
 
 class LocalPool:
@@ -73,12 +92,21 @@ class LocalPool:
     def wait_any(self, futures: Iterable[cf.Future], timeout: float) -> set[cf.Future]:
         return cf.wait(list(futures), timeout, cf.FIRST_COMPLETED).done
 
+    def stop_runs(self, signum: int | None) -> None:
+        """Ask the runs in progress to stop (see `_worker_setup`)."""
+        stop_signal = STOP_SIGNAL_OF.get(signum or signal.SIGTERM, signal.SIGTERM)
+        for process in list(getattr(self._executor, "_processes", {}).values()):
+            try:
+                os.kill(process.pid, stop_signal)
+            except (ProcessLookupError, TypeError):  # gone already, or not started
+                pass
+
     def abort(self) -> None:
         """Stop now: kill the workers (their runs leave only hidden partial files)."""
         processes = list(getattr(self._executor, "_processes", {}).values())
         self._executor.shutdown(wait=False, cancel_futures=True)
         for process in processes:
-            process.terminate()
+            process.kill()
         for process in processes:
             process.join(5)
 
@@ -118,6 +146,10 @@ class DaskBackend:
         except TimeoutError:
             pass
         return {f for f in futures if f.done()}
+
+    def stop_runs(self, signum: int | None) -> None:
+        """Dask workers are threads of other processes: a run there cannot be asked to stop
+        safely, so the runs in progress finish (no new ones start)."""
 
     def abort(self) -> None:
         self._client.cancel(list(self._client.futures.values()), force=True)

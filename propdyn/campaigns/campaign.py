@@ -8,10 +8,13 @@ The output folder (docs/campaigns.md, the contract of docs/scenario-format.md):
 `runs/<run-id>.h5`, one result per run, each written by `HDF5Sink` under a hidden temporary
 name and renamed when the run ends, so a file at a final name is always whole; and
 `campaign.csv`, one row per run. A run that fails (invalid dispersed scenario, engine error,
-dead worker) is a row saying why; the others go on. An interruption (SIGINT, SIGTERM) stops
-submitting and lets the running runs finish; a second one kills them, and their partial
-files are removed. `resume=True` keeps the runs whose file is complete and holds the same
-scenario text, and redoes the others.
+dead worker) is a row saying why; the others go on; `campaign.json`, the campaign's identity
+(a hash of every run's scenario text, and the command's scenarios, sweeps and overrides).
+An interruption (SIGINT, SIGTERM) stops submitting and asks the running runs to stop: each
+ends within about a second as a failed result ("interrupted") with its samples (on a local
+pool; Dask runs finish); a second one kills them, and their partial files are removed.
+`resume=True` continues the same campaign only (another identity is refused, both named),
+keeps the runs whose file is complete and holds the same scenario text, and redoes the others.
 
 The code: plan.py (the runs), execute.py (running them), table.py (campaign.csv); the
 names are re-exported here.
@@ -29,6 +32,7 @@ from propdyn.campaigns.execute import (  # noqa: F401
     RunOutcome,
     StopRequest,
     Tally,
+    campaign_identity,
     check_output_folder,
     execute_run,
     is_complete,

@@ -6,6 +6,8 @@ See campaign.py for the folder's layout and what an interruption or `--resume` d
 from __future__ import annotations
 
 import fcntl
+import hashlib
+import json
 import os
 import signal
 import threading
@@ -19,11 +21,13 @@ from typing import Any, Callable, Iterator
 from propdyn.campaigns.plan import RUNS_DIR, PlannedRun, RunTask, _reason
 from propdyn.campaigns.table import FIRST_COLUMNS, TABLE_NAME, result_row, write_table
 from propdyn.engine.output import RunStats
+from propdyn import run_control
 from propdyn.results.hdf5 import (
     STATUS_COMPLETE,
     STATUS_FAILED,
     HDF5Sink,
     ResultFileError,
+    ResultWriteError,
     open_result,
 )
 from propdyn.scenarios.errors import ScenarioError
@@ -51,12 +55,21 @@ def execute_run(task: RunTask) -> RunOutcome:
     raises for a failed run: the file says `failed` and why."""
     from propdyn.engine.simulate import compile_model, simulate  # numba: workers only
 
+    run_control.reset()  # a stop request is for the run it came during (see backends.py)
     sink = HDF5Sink(task.result_path, task.scenario_toml, task.scenario_sha256, task.attrs)
+    check = run_control.OneShotCheck()  # in Python between compiled calls: safe to raise
+    sink.progress = check
     try:
         scenario = scenario_from_data(tomllib.loads(task.scenario_toml), task.run_id)
-        simulate(compile_model(scenario), sink)
+        model = compile_model(scenario)
+        check()
+        simulate(model, sink, progress=check)
+    except run_control.RunStopped as stop:
+        _fail_if_open(sink, stop.reason)
     except ScenarioError as err:  # physically impossible, found while compiling
         _fail_if_open(sink, _reason(err))
+    except ResultWriteError as exc:
+        _fail_if_open(sink, str(exc.strerror))
     except Exception as exc:  # simulate marks the file failed before raising
         _fail_if_open(sink, f"{type(exc).__name__}: {exc}")
     return RunOutcome(task.run_id, str(sink.status), sink.message)
@@ -64,7 +77,10 @@ def execute_run(task: RunTask) -> RunOutcome:
 
 def _fail_if_open(sink: HDF5Sink, message: str) -> None:
     if not sink.closed:
-        sink.fail(message, RunStats(), {})
+        try:
+            sink.fail(message, RunStats(), {})
+        except ResultWriteError:  # not even a small failed file fits: the row says why
+            pass
 
 
 def is_complete(task: RunTask) -> bool:
@@ -164,14 +180,15 @@ Progress = Callable[[Tally, str | None], None]  # (tally, line about the run tha
 
 
 def run_campaign(plan: list[PlannedRun], out_dir: Path, backend, resume: bool = False,
-                 progress: Progress | None = None,
-                 stop: StopRequest | None = None) -> CampaignSummary:
+                 progress: Progress | None = None, stop: StopRequest | None = None,
+                 identity: dict[str, Any] | None = None) -> CampaignSummary:
     """Execute the plan on the backend into `out_dir`; see the module docstring. `stop`: a
     StopRequest the caller entered already (so that a signal before or after the runs is
-    handled too); by default one is installed for the runs."""
+    handled too); by default one is installed for the runs. `identity` (campaign_identity):
+    kept in the folder; a --resume of another campaign is refused."""
     progress = progress or (lambda tally, line: None)
     started = time.perf_counter()
-    with _campaign_folder(out_dir, resume), (stop or StopRequest()) as stop:
+    with _campaign_folder(out_dir, resume, identity), (stop or StopRequest()) as stop:
         rows = {run.run_id: _first_row(run) for run in plan}
         todo = [run for run in plan if run.task is not None]
         kept = [run for run in todo if is_complete(run.task)] if resume else []
@@ -213,6 +230,8 @@ def _execute(todo: list[PlannedRun], rows: dict[str, dict[str, Any]], backend, s
     tally.running = len(in_flight)
     progress(tally, None)
     while in_flight:
+        if stop.requested:  # each poll: a run that started just then hears it too
+            backend.stop_runs(stop.signum)
         if stop.immediate:
             _abort(backend, in_flight)
             tally.aborted, tally.running = len(in_flight), 0
@@ -288,7 +307,8 @@ def _remove_partials(final: Path) -> None:
 
 
 @contextmanager
-def _campaign_folder(out_dir: Path, resume: bool) -> Iterator[None]:
+def _campaign_folder(out_dir: Path, resume: bool,
+                     identity: dict[str, Any] | None = None) -> Iterator[None]:
     """The folder, locked for this campaign, with no partial file left from an earlier one."""
     runs = out_dir / RUNS_DIR
     runs.mkdir(parents=True, exist_ok=True)
@@ -298,13 +318,52 @@ def _campaign_folder(out_dir: Path, resume: bool) -> Iterator[None]:
         except BlockingIOError:
             raise CampaignError(f"{out_dir}: another campaign is writing to this folder") \
                 from None
-        check_output_folder(out_dir, resume)
+        check_output_folder(out_dir, resume, identity)
+        if identity is not None:
+            _write_identity(out_dir / IDENTITY_NAME, identity)
         for partial in runs.glob(".*.partial-*.h5"):  # a killed writer's: never a result
             partial.unlink(missing_ok=True)
         yield
 
 
-def check_output_folder(out_dir: Path, resume: bool) -> None:
+IDENTITY_NAME = "campaign.json"
+
+
+def campaign_identity(plan: list[PlannedRun], sources: list[str], sweeps: list[str],
+                      overrides: list[str]) -> dict[str, Any]:
+    """What makes a campaign itself: the exact scenario text of every run (so its scenarios,
+    sweeps, overrides and Monte Carlo draws), hashed; and the command's words, to name it."""
+    runs = [(run.run_id, run.task.scenario_sha256 if run.task else run.problem) for run in plan]
+    digest = hashlib.sha256(json.dumps(runs).encode("utf-8")).hexdigest()
+    return {"identity": digest, "scenarios": list(sources), "sweeps": list(sweeps),
+            "set": list(overrides), "runs": len(plan)}
+
+
+def describe_identity(identity: dict[str, Any]) -> str:
+    words = [", ".join(identity.get("scenarios", [])) or "?"]
+    words += [f"--sweep {s}" for s in identity.get("sweeps", [])]
+    words += [f"--set {s}" for s in identity.get("set", [])]
+    return (f"{' '.join(words)} ({identity.get('runs', '?')} runs, identity "
+            f"{str(identity.get('identity', '?'))[:12]})")
+
+
+def _check_identity(out_dir: Path, identity: dict[str, Any] | None) -> None:
+    stored_path = out_dir / IDENTITY_NAME
+    if identity is None or not stored_path.is_file():
+        return  # a folder from before identities: its runs are checked one by one
+    try:
+        stored = json.loads(stored_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise CampaignError(f"{stored_path}: unreadable ({exc}); not resuming an unknown "
+                            "campaign") from None
+    if stored.get("identity") != identity["identity"]:
+        raise CampaignError(f"{out_dir}: holds another campaign, {describe_identity(stored)}; "
+                            f"this one is {describe_identity(identity)}. --resume continues "
+                            "the same campaign only: choose another folder")
+
+
+def check_output_folder(out_dir: Path, resume: bool,
+                        identity: dict[str, Any] | None = None) -> None:
     """Refuse, before anything runs, a folder that cannot take this campaign."""
     if out_dir.exists() and not out_dir.is_dir():
         raise CampaignError(f"{out_dir}: is a file; give a folder for the campaign")
@@ -314,6 +373,14 @@ def check_output_folder(out_dir: Path, resume: bool) -> None:
     parent = out_dir if out_dir.is_dir() else _existing_parent(out_dir)
     if not os.access(parent, os.W_OK):
         raise CampaignError(f"{out_dir}: folder {parent} is not writable")
+    if resume and out_dir.is_dir():
+        _check_identity(out_dir, identity)
+
+
+def _write_identity(path: Path, identity: dict[str, Any]) -> None:
+    temporary = path.with_name(f".{path.name}.partial-{os.getpid()}")
+    temporary.write_text(json.dumps(identity, indent=1) + "\n", encoding="utf-8")
+    os.replace(temporary, path)
 
 
 def _existing_parent(path: Path) -> Path:

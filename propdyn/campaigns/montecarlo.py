@@ -21,13 +21,8 @@ from typing import Any
 import numpy as np
 
 from propdyn.scenarios.errors import Problem, ScenarioError
-from propdyn.scenarios.load import (
-    FieldPathError,
-    LoadedScenario,
-    dump_toml,
-    scenario_from_data,
-    set_field,
-)
+from propdyn.scenarios.field_paths import FieldPathError, set_field_or_default
+from propdyn.scenarios.load import LoadedScenario, dump_toml, scenario_from_data
 from propdyn.scenarios.schema import MonteCarlo, NormalDispersion, UniformDispersion, field_value
 
 Value = float | tuple[float, float, float]
@@ -92,7 +87,7 @@ def dispersed_scenario(loaded: LoadedScenario, values: DispersedValues) -> Loade
     label = f"{loaded.source} (Monte Carlo run {values.run})"
     for path, value in values.values.items():
         try:
-            set_field(data, path, _toml_ready(value))
+            set_field_or_default(data, path, _toml_ready(value), loaded.scenario)
         except FieldPathError as exc:  # e.g. a row of a matrix the file leaves at its default
             raise ScenarioError(label, [Problem(exc.path, exc.reason)]) from None
     scenario = scenario_from_data(data, label)  # problems name the file and the field

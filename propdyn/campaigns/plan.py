@@ -45,17 +45,21 @@ class PlannedRun:
     problem: str = ""
 
 
-def plan_campaign(sources: list[str], sweeps: list[Sweep], out_dir: Path) -> list[PlannedRun]:
-    """Every run: each scenario x each sweep point x each Monte Carlo run. A scenario that
-    does not load is bad input (ScenarioError); a run whose own scenario is invalid is
-    planned as a failed run."""
-    scenarios = [load_scenario(source) for source in sources]
+def plan_campaign(sources: list[str], sweeps: list[Sweep], out_dir: Path,
+                  overrides: list[str] | tuple[str, ...] = ()) -> list[PlannedRun]:
+    """Every run: each scenario (with the `--set` overrides) x each sweep point x each Monte
+    Carlo run. A scenario that does not load, or a sweep of a field it does not have, is bad
+    input (ScenarioError); a run whose own scenario is invalid is planned as a failed run."""
+    overrides = tuple(overrides)
+    scenarios = [load_scenario(source, overrides) for source in sources]
     _refuse_duplicate_names(scenarios)
+    for nominal in scenarios:
+        _check_sweep_paths(nominal, sweeps, overrides)
     grid = sweep_grid(sweeps)
     plan = []
     for nominal in scenarios:
         prefix = SINGLE_SCENARIO_PREFIX if len(scenarios) == 1 else nominal.scenario.name
-        cases = [case for point in grid for case in _cases(nominal, point)]
+        cases = [case for point in grid for case in _cases(nominal, point, overrides)]
         digits = max(MIN_ID_DIGITS, len(str(len(cases) - 1)))
         for index, (inputs, loaded, problem) in enumerate(cases):
             run_id = f"{prefix}-{index:0{digits}d}"
@@ -76,13 +80,30 @@ def _refuse_duplicate_names(scenarios: list[LoadedScenario]) -> None:
 Case = tuple[dict[str, Any], LoadedScenario | None, str]
 
 
-def _cases(nominal: LoadedScenario, point: SweepPoint) -> list[Case]:
+def _check_sweep_paths(nominal: LoadedScenario, sweeps: list[Sweep],
+                       overrides: tuple[str, ...]) -> None:
+    """A sweep of a field the scenario does not have (or that is not in the format) would
+    fail every point: bad input, found before anything runs."""
+    for sweep in sweeps:
+        try:
+            load_scenario(nominal.source, overrides + (f"{sweep.path}={sweep.texts[0]}",))
+        except ScenarioError as err:
+            bad = [p for p in err.problems if p.reason.startswith("--set") or (
+                "unknown key" in p.reason and sweep.path.startswith(p.path))]
+            if bad:
+                raise ScenarioError(nominal.source, [Problem(p.path, p.reason.replace(
+                    f"--set '{sweep.path}={sweep.texts[0]}'", f"--sweep {sweep.path}").replace(
+                    "(set by --set)", "(swept by --sweep)")) for p in bad]) from None
+
+
+def _cases(nominal: LoadedScenario, point: SweepPoint,
+           overrides: tuple[str, ...] = ()) -> list[Case]:
     """The runs of one sweep point: its Monte Carlo runs, or the point itself."""
     inputs = {"scenario": nominal.scenario.name}
     for path, value in point.values:
         inputs.update(value_columns(path, value))
-    try:
-        swept = load_scenario(nominal.source, point.overrides)  # exactly as `run --set` does
+    try:  # exactly as `run --set` does
+        swept = load_scenario(nominal.source, overrides + tuple(point.overrides))
     except ScenarioError as err:
         # the loader marks what `--set` changed; here the sweep did
         reason = _reason(err).replace("(set by --set)", "(set by --sweep)")

@@ -23,6 +23,7 @@ from propdyn.campaigns.campaign import (
     CampaignSummary,
     StopRequest,
     Tally,
+    campaign_identity,
     check_output_folder,
     plan_campaign,
     run_campaign,
@@ -43,28 +44,34 @@ def batch(
                                 help="Campaign folder: runs/<run-id>.h5, campaign.csv, report/."),
     sweeps: list[str] = typer.Option([], "--sweep", metavar="PATH=V1,V2,...",
                                      help="Sweep a field over values; several --sweep: the grid."),
+    overrides: list[str] = typer.Option([], "--set", metavar="PATH=VALUE",
+                                        help="Override a field of every scenario first, as "
+                                             "`run --set` does."),
     workers: int | None = typer.Option(None, "--workers", metavar="N", min=1,
                                        help="Local worker processes (default: every core)."),
     scheduler: str | None = typer.Option(None, "--scheduler", metavar="tcp://HOST:PORT",
                                          help="Submit to a running Dask cluster."),
     dask_local: int | None = typer.Option(None, "--dask-local", metavar="N", min=1,
                                           help="Start a local Dask cluster of N workers."),
-    resume: bool = typer.Option(False, "--resume",
-                                help="Continue a campaign in DIR: keep its complete runs."),
-    report: bool = typer.Option(True, "--report/--no-report",
+    resume: bool = typer.Option(False, "--resume", metavar="",
+                                help="Continue the same campaign in DIR: keep its complete runs."),
+    report: bool = typer.Option(True, "--report/--no-report", metavar="",
                                 help="Write the campaign report (histograms, scatter plots)."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress and no summary."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", metavar="",
+                               help="No progress and no summary."),
 ) -> None:
     """Run every scenario x sweep point x Monte Carlo run into DIR."""
     try:
-        plan = plan_campaign(sources, [parse_sweep(text) for text in sweeps], output)
+        plan = plan_campaign(sources, [parse_sweep(text) for text in sweeps], output, overrides)
     except ScenarioError as err:
         fail_bad_input(err)
-    _usage_guard(check_output_folder, output, resume)
+    identity = campaign_identity(plan, sources, sweeps, overrides)
+    _usage_guard(check_output_folder, output, resume, identity)
     # from here on a signal is the campaign's: before the runs it stops them from starting,
     # after them it cannot cut the table or the summary short
     with StopRequest() as stop:
-        summary, where = _run(plan, output, resume, quiet, stop, workers, scheduler, dask_local)
+        summary, where = _run(plan, output, resume, quiet, stop, identity, workers, scheduler,
+                              dask_local)
         report_files = _write_report(summary, output) if report and _worth_a_report(summary) \
             else []
         if not quiet:
@@ -72,12 +79,14 @@ def batch(
     raise typer.Exit(exit_code(summary))
 
 
-def _run(plan, output: Path, resume: bool, quiet: bool, stop: StopRequest, *backend_options):
+def _run(plan, output: Path, resume: bool, quiet: bool, stop: StopRequest, identity,
+         *backend_options):
     backend = _usage_guard(make_backend, *backend_options)
     where = backend.describe()
     try:
         with CampaignProgress(len(plan), where, enabled=not quiet) as progress:
-            summary = _usage_guard(run_campaign, plan, output, backend, resume, progress, stop)
+            summary = _usage_guard(run_campaign, plan, output, backend, resume, progress, stop,
+                                   identity)
     finally:
         backend.close()
     return summary, where
@@ -161,8 +170,9 @@ class CampaignProgress:
                                soft_wrap=True)
         if tally.stopping and not self._told_stopping:
             self._told_stopping = True
-            self.console.print(f"interrupted: no new runs; waiting for the {tally.running} "
-                               "running to finish (interrupt again to stop them now)",
+            self.console.print(f"interrupted: no new runs; the {tally.running} running are "
+                               "asked to stop (kept as failed, with their samples; on Dask "
+                               "they finish); interrupt again to kill them now",
                                highlight=False, markup=False, soft_wrap=True)
 
 

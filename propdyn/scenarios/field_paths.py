@@ -202,3 +202,54 @@ def _index(node: Any, step: int | ByName, done: list[PathStep]) -> int:
         raise FieldPathError(where, f"{where} has {len(node)} element(s); there is no "
                                     f"{where}[{step}]")
     return step
+
+
+def set_field_or_default(data: dict[str, Any], path: str, value: Any, validated: Any) -> str:
+    """`set_field`, where an array on the way that the file leaves at its default (e.g.
+    `tank[0].dcm_TB[0]`) is first written out with its default value from `validated` (the
+    validated scenario of `data`), so that one element of it can be set."""
+    try:
+        return set_field(data, path, value)
+    except FieldPathError:
+        steps = parse_field_path(path)
+        for k in range(1, len(steps)):
+            if _raw_missing(data, steps[:k]):
+                prefix = format_field_path(steps[:k])
+                try:
+                    default = field_value(validated, prefix)
+                except LookupError:
+                    raise FieldPathError(prefix, f"the scenario has no {prefix}") from None
+                set_field(data, prefix, _plain_data(default))
+                return set_field(data, path, value)
+        raise
+
+
+def _raw_missing(data: Any, steps: tuple[PathStep, ...]) -> bool:
+    node = data
+    for step in steps:
+        if isinstance(step, str):
+            if not isinstance(node, dict) or step not in node:
+                return True
+            node = node[step]
+        elif isinstance(step, ByName):
+            found = [item for item in node if isinstance(item, dict)
+                     and item.get("name") == step.name] if isinstance(node, list) else []
+            if not found:
+                return False  # not a default: an element that does not exist
+            node = found[0]
+        else:
+            if not isinstance(node, list) or step >= len(node):
+                return False
+            node = node[step]
+    return False
+
+
+def _plain_data(value: Any) -> Any:
+    """A validated value as raw TOML data (tuples as lists, models as tables)."""
+    if isinstance(value, BaseModel):
+        return {k: _plain_data(v) for k, v in value.model_dump().items() if v is not None}
+    if isinstance(value, (list, tuple)):
+        return [_plain_data(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain_data(v) for k, v in value.items()}
+    return value

@@ -810,11 +810,26 @@ def _dispersions_resolve(s: Scenario) -> list[tuple[Loc, str]]:
     return problems
 
 
+CONSTRAINED_FIELDS = {  # fields whose components cannot be drawn one by one, and why
+    "dcm_TB": "a rotation matrix (its rows must stay orthonormal)",
+    "inertia_Bc_B": "a symmetric matrix (a row drawn alone breaks the symmetry)",
+    "damping": "a symmetric matrix (a row drawn alone breaks the symmetry)",
+    "exhaust_B": "a unit vector (a drawn vector is not of norm 1)",
+    "direction_N": "a unit vector (a drawn vector is not of norm 1)",
+    "p1_B": "one axis of an orthonormal frame", "p2_B": "one axis of an orthonormal frame",
+    "p3_B": "one axis of an orthonormal frame",
+}
+
+
 def _dispersion_problems(s: Scenario, dispersion: Any) -> list[tuple[Loc, str]]:
     try:
         value = field_value(s, dispersion.field)
     except (ValueError, LookupError) as exc:
         return [(("field",), f"{dispersion.field!r} is not a field of this scenario: {exc}")]
+    names = [step for step in parse_field_path(dispersion.field) if isinstance(step, str)]
+    if names and names[-1] in CONSTRAINED_FIELDS:
+        return [(("field",), f"{dispersion.field!r} is part of {CONSTRAINED_FIELDS[names[-1]]}; "
+                             "every drawn run would be invalid: disperse another field")]
     is_vector = isinstance(value, tuple) and len(value) == 3 and all(
         isinstance(c, float) for c in value)
     if not (isinstance(value, float) or is_vector):

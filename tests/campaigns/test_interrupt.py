@@ -1,6 +1,8 @@
 """Proof 2: a campaign killed part way by a real signal resumes with --resume: it finishes,
 no run is done twice (the files kept are untouched: same inode, same mtime, same creation
-stamp), and no corrupt or partial file is kept.
+stamp), and no corrupt or partial file is kept. The runs in progress at the signal stop
+within about a second as failed results ("interrupted"/"terminated") with their samples,
+and --resume redoes them (issue 14).
 
 `propdyn batch` runs in its own process group, as from a shell: SIGTERM goes to the campaign
 process alone (a batch scheduler stopping the job), SIGINT to the whole group (Ctrl-C at a
@@ -70,12 +72,27 @@ def table(out: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
+STOPPED_WORDS = ("interrupted (SIGINT)", "terminated (SIGTERM)")
+
+
 def assert_consistent(out: Path) -> None:
-    """Every file at a final name is a complete result; no partial file is left."""
+    """Every file at a final name is a complete result, or a run stopped by the signal
+    (failed, saying so, with samples); no partial file is left."""
     assert not list((out / "runs").glob(".*")), "a partial file was left behind"
     for file in finished_files(out):
-        with open_result(file) as stored:
-            assert stored.status == "complete"
+        with open_result(file, allow_failed=True) as stored:
+            assert stored.status == "complete" or (
+                any(w in str(stored.attrs["message"]) for w in STOPPED_WORDS)
+                and stored.length() > 0), (file, stored.status, stored.attrs["message"])
+
+
+def complete_files(out: Path) -> list[Path]:
+    found = []
+    for file in finished_files(out):
+        with open_result(file, allow_failed=True) as stored:
+            if stored.status == "complete":
+                found.append(file)
+    return found
 
 
 def resume_and_check(scenario: Path, out: Path, kept: dict[str, tuple]) -> None:
@@ -84,7 +101,7 @@ def resume_and_check(scenario: Path, out: Path, kept: dict[str, tuple]) -> None:
     assert done.returncode == 0, done.stderr
     assert f"{len(kept)} kept from before" in done.stdout
     assert_consistent(out)
-    assert len(finished_files(out)) == RUNS
+    assert len(complete_files(out)) == RUNS
     after = stamps(finished_files(out))
     assert {name: after[name] for name in kept} == kept, "a completed run was done again"
     assert [row["status"] for row in table(out)] == ["complete"] * RUNS
@@ -96,7 +113,7 @@ def slow_scenario(tmp_path_factory) -> Path:
     return write_scenario(tmp_path_factory.mktemp("slow"), depletion_doc(400.0, runs=RUNS))
 
 
-def test_sigterm_lets_running_runs_finish_and_resume_completes(slow_scenario, tmp_path):
+def test_sigterm_stops_the_running_run_and_resume_completes(slow_scenario, tmp_path):
     out = tmp_path / "campaign"
     process = start_batch(slow_scenario, out)
     wait_for_files(process, out, 3)
@@ -105,11 +122,14 @@ def test_sigterm_lets_running_runs_finish_and_resume_completes(slow_scenario, tm
     assert process.returncode == 128 + signal.SIGTERM, stderr
     assert "Traceback" not in stderr
     assert_consistent(out)
-    kept = stamps(finished_files(out))
+    kept = stamps(complete_files(out))
     assert 3 <= len(kept) < RUNS
-    statuses = [row["status"] for row in table(out)]
+    rows = table(out)
+    statuses = [row["status"] for row in rows]
     assert statuses.count("complete") == len(kept)
-    assert statuses.count("not_run") == RUNS - len(kept)
+    stopped = [row for row in rows if row["status"] == "failed"]
+    assert len(stopped) <= 1 and all("terminated (SIGTERM)" in r["message"] for r in stopped)
+    assert statuses.count("not_run") == RUNS - len(kept) - len(stopped)
     resume_and_check(slow_scenario, out, kept)
 
 
@@ -125,7 +145,7 @@ def test_ctrl_c_on_a_local_dask_cluster_lets_its_runs_finish(slow_scenario, tmp_
     _, stderr = process.communicate(timeout=300)
     assert process.returncode == 128 + signal.SIGINT, stderr
     assert_consistent(out)
-    kept = stamps(finished_files(out))
+    kept = stamps(complete_files(out))
     assert [row["status"] for row in table(out)].count("complete") == len(kept) < RUNS
     resume_and_check(slow_scenario, out, kept)
 
@@ -145,6 +165,44 @@ def test_a_second_sigint_stops_the_running_run_and_leaves_no_partial_file(tmp_pa
     assert process.returncode == 128 + signal.SIGINT, stderr
     assert "interrupted" in stdout + stderr and "Traceback" not in stderr
     assert_consistent(out)
-    kept = stamps(finished_files(out))
+    kept = stamps(complete_files(out))
     assert len(kept) < RUNS
     resume_and_check(scenario, out, kept)
+
+
+@pytest.mark.robust
+@pytest.mark.parametrize("signum, delay", [(signal.SIGINT, 0.0), (signal.SIGINT, 1.0),
+                                           (signal.SIGTERM, 0.3), (signal.SIGTERM, 1.5)])
+def test_a_signal_stops_each_running_run_within_a_second(tmp_path, signum, delay):
+    """Two long runs on two workers; the signal (Ctrl-C to the process group, or SIGTERM to
+    the campaign) stops both: each a failed result with its samples, within about a second."""
+    doc = depletion_doc(1e5, runs=2)
+    doc["simulation"]["output_interval"] = 0.01  # samples flow: blocks reach the file often
+    scenario = write_scenario(tmp_path, doc)
+    out = tmp_path / "campaign"
+    process = start_batch(scenario, out, "--workers", "2")
+    deadline = time.monotonic() + STARTUP_TIMEOUT
+    partials = []
+    while len(partials) < 2 or any(p.stat().st_size < 100_000 for p in partials if p.exists()):
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "the runs did not start"
+        partials = list((out / "runs").glob(".*.partial-*.h5")) if (out / "runs").is_dir() \
+            else []
+        time.sleep(0.02)
+    time.sleep(delay)
+    sent = time.monotonic()
+    if signum == signal.SIGINT:
+        os.killpg(process.pid, signal.SIGINT)
+    else:
+        process.send_signal(signal.SIGTERM)
+    while len(finished_files(out)) < 2:
+        assert time.monotonic() - sent < 30, "the runs did not stop"
+        time.sleep(0.01)
+    took = time.monotonic() - sent
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 128 + signum, stderr
+    assert took < 2.0, f"the runs stopped {took:.2f} s after the signal"
+    word = "interrupted (SIGINT)" if signum == signal.SIGINT else "terminated (SIGTERM)"
+    for row in table(out):
+        assert row["status"] == "failed" and word in row["message"], row
+    assert_consistent(out)
