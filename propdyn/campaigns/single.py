@@ -15,7 +15,7 @@ from propdyn.scenarios.load import LoadedScenario
 
 MC_RUN_OPTION = typer.Option(
     None, "--mc-run", metavar="K", min=0,
-    help="Run only Monte Carlo run K (0-based) of the scenario's [montecarlo] table, with "
+    help="Run only Monte Carlo run K (0-based) of the scenario's \\[montecarlo] table, with "
          "the values a campaign draws for it.")
 
 

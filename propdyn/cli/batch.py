@@ -29,8 +29,9 @@ from propdyn.campaigns.campaign import (
     run_campaign,
 )
 from propdyn.campaigns.sweeps import parse_sweep
-from propdyn.cli.errors import BAD_INPUT_EXIT, fail_bad_input
+from propdyn.cli.errors import BAD_INPUT_EXIT, STRICT_OPTION, check_plausible, fail_bad_input
 from propdyn.scenarios.errors import ScenarioError
+from propdyn.scenarios.load import load_scenario
 
 FAILED_RUN_EXIT = 1
 REPORT_DIR = "report"
@@ -59,12 +60,16 @@ def batch(
                                 help="Write the campaign report (histograms, scatter plots)."),
     quiet: bool = typer.Option(False, "--quiet", "-q", metavar="",
                                help="No progress and no summary."),
+    strict: bool = STRICT_OPTION,
 ) -> None:
     """Run every scenario x sweep point x Monte Carlo run into DIR."""
     try:
         plan = plan_campaign(sources, [parse_sweep(text) for text in sweeps], output, overrides)
+        plausible = [check_plausible(load_scenario(s, overrides), strict) for s in sources]
     except ScenarioError as err:
         fail_bad_input(err)
+    if not all(plausible):
+        raise typer.Exit(BAD_INPUT_EXIT)
     identity = campaign_identity(plan, sources, sweeps, overrides)
     _usage_guard(check_output_folder, output, resume, identity)
     # from here on a signal is the campaign's: before the runs it stops them from starting,

@@ -23,7 +23,8 @@ def report(
     out_dir: Path | None = typer.Option(None, "-o", "--output", metavar="DIR",
                                         help="Folder for the report (default: <RESULT>-report)."),
     title: str | None = typer.Option(None, help="Report title (default: the scenario name)."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No message unless an error."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", metavar="",
+                               help="No message unless an error."),
 ) -> None:
     """Write one PNG per figure and report.pdf (failed runs too: their data up to the end)."""
     from propdyn.reports.document import write_report  # matplotlib: only when needed

@@ -18,7 +18,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from propdyn.campaigns.single import MC_RUN_OPTION, select_mc_run
-from propdyn.cli.errors import BAD_INPUT_EXIT, fail_bad_input
+from propdyn.cli.errors import BAD_INPUT_EXIT, STRICT_OPTION, check_plausible, fail_bad_input
 from propdyn.engine.output import RunStats
 from propdyn.cli.outputs import available_memory_bytes, free_bytes, report_folder, result_target
 from propdyn.results.hdf5 import (
@@ -51,8 +51,9 @@ def run(
                                        help="Also write the report (PNG figures + PDF) here."),
     overrides: list[str] = typer.Option([], "--set", metavar="PATH=VALUE",
                                         help="Override a field, e.g. tank[0].mass=30."),
-    quiet: bool = typer.Option(False, "--quiet", "-q",
+    quiet: bool = typer.Option(False, "--quiet", "-q", metavar="",
                                help="No progress bar and no summary (errors still shown)."),
+    strict: bool = STRICT_OPTION,
     max_wall: float | None = typer.Option(
         None, "--max-wall", metavar="SECONDS", min=0.0,
         help="Stop the run (failed, with its samples so far) after this much wall time."),
@@ -61,14 +62,16 @@ def run(
     """Simulate SCENARIO and write its result file."""
     ignore_file_size_signal()
     with stop_on_signals():  # from the start: an early Ctrl-C is an exit 130, no traceback
-        _run(scenario, output, report, overrides, quiet, max_wall, mc_run)
+        _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict)
 
 
-def _run(scenario, output, report, overrides, quiet, max_wall, mc_run) -> None:
+def _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict) -> None:
     try:
         loaded = select_mc_run(load_scenario(scenario, overrides), mc_run)
     except ScenarioError as err:
         fail_bad_input(err)
+    if not check_plausible(loaded, strict):
+        raise typer.Exit(BAD_INPUT_EXIT)
     out = output_path(output, loaded)
     if report is not None:
         _usage_guard(report_folder, report)

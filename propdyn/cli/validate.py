@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from propdyn.cli.errors import BAD_INPUT_EXIT, report_bad_input
+from propdyn.cli.errors import BAD_INPUT_EXIT, STRICT_OPTION, check_plausible, report_bad_input
 from propdyn.scenarios.errors import ScenarioError
 from propdyn.scenarios.load import load_scenario
 
@@ -14,6 +14,7 @@ def validate(
                                         help="Scenario files or built-in names."),
     overrides: list[str] = typer.Option([], "--set", metavar="PATH=VALUE",
                                         help="Override a field first, e.g. tank[0].mass=30."),
+    strict: bool = STRICT_OPTION,
 ) -> None:
     """Validate scenario files: exit 0 if all are valid, 2 otherwise (every problem listed)."""
     all_valid = True
@@ -22,6 +23,9 @@ def validate(
             loaded = load_scenario(source, overrides)
         except ScenarioError as err:
             report_bad_input(err)
+            all_valid = False
+            continue
+        if not check_plausible(loaded, strict):
             all_valid = False
             continue
         typer.echo(f"{loaded.source}: ok")
