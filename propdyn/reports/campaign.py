@@ -98,7 +98,7 @@ def _new_figure(title: str, rows: int, cols: int, width: float = 11.0,
                 height: float = 2.6) -> Figure:
     figure = Figure(figsize=(width, 1.0 + height * rows), dpi=PNG_DPI, layout="constrained")
     FigureCanvasAgg(figure)
-    figure.suptitle(title, fontsize=13)
+    figure.suptitle(title, fontsize=13, parse_math=False)  # a folder name is drawn as written
     return figure
 
 
@@ -199,7 +199,7 @@ def write_campaign_report(rows: list[dict[str, Any]], out_dir: str | os.PathLike
 def summary_page(rows: list[dict[str, Any]], title: str) -> Figure:
     figure = Figure(figsize=(8.27, 11.69))  # A4 portrait
     FigureCanvasAgg(figure)
-    figure.text(0.08, 0.94, title, fontsize=18, weight="bold")
+    figure.text(0.08, 0.94, title, fontsize=18, weight="bold", parse_math=False)
     figure.text(0.08, 0.90, "\n".join(_summary_lines(rows)), fontsize=9, family="monospace",
                 va="top")
     return figure

@@ -62,12 +62,16 @@ def _parse_scenario(text: str) -> dict:
 def summary_page(result: Result, title: str, scenario: dict) -> Figure:
     figure = Figure(figsize=(8.27, 11.69))  # A4 portrait
     FigureCanvasAgg(figure)
-    figure.text(0.08, 0.94, title, fontsize=18, weight="bold")
+    # parse_math=False: a user's text ("a $\frac{$ b") is drawn as written, never as mathtext
+    figure.text(0.08, 0.94, title, fontsize=18, weight="bold", parse_math=False)
     description = scenario.get("description", "")
     if description:
-        figure.text(0.08, 0.91, description, fontsize=11, style="italic", wrap=True)
+        # wrapped text measures its lines as mathtext whatever parse_math says: escape "$"
+        figure.text(0.08, 0.91, description.replace("$", r"\$"), fontsize=11, style="italic",
+                    wrap=True)
     lines = _summary_lines(result, scenario)
-    figure.text(0.08, 0.87, "\n".join(lines), fontsize=9.5, family="monospace", va="top")
+    figure.text(0.08, 0.87, "\n".join(lines), fontsize=9.5, family="monospace", va="top",
+                parse_math=False)
     return figure
 
 

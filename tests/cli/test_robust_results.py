@@ -90,3 +90,16 @@ def test_compare_refuses_tolerances_that_compare_nothing(tmp_path: Path, flag, v
     a, b = good(tmp_path / "a.h5"), good(tmp_path / "b.h5")
     done = propdyn("compare", a, b, flag, value, cwd=tmp_path)
     assert done.returncode == 2 and flag in done.stderr and "Traceback" not in done.stderr
+
+
+def test_dollar_signs_in_description_and_title_are_drawn_as_written(tmp_path: Path):
+    path = tmp_path / "d.h5"
+    time = np.linspace(0.0, 10.0, 51)
+    sink = HDF5Sink(path, 'name = "x"\ndescription = "a $\\\\frac{$ b"\n', "0" * 64)
+    sink.begin(LAYOUT)
+    sink.append(time, {"hub/sigma_BN": np.zeros((51, 3)), "hub/mass": 100.0 - time})
+    sink.finish(RunStats(steps=10), {"final_mass": 90.0})
+    for extra in ([], ["--title", "cost $\\frac{$ 5"]):
+        done = propdyn("report", path, "-o", tmp_path / "r", *extra, cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        assert "Traceback" not in done.stderr and (tmp_path / "r" / "report.pdf").exists()
