@@ -184,6 +184,10 @@ def holds_complete_result(path: Path) -> bool:
         return False
 
 
+class NonFiniteSample(ValueError):
+    """A sample holds nan or inf: the run cannot be complete; names the dataset and time."""
+
+
 class ResultWriteError(OSError):
     """Writing the result file failed (disk full, file size limit): the run cannot go on."""
 
@@ -232,6 +236,8 @@ class HDF5Sink:
         self._write_error: OSError | None = None  # the file on disk is not to be trusted
         self._out_of_room: OSError | None = None  # no more samples fit; the file is whole
         self._last_time = 0.0  # of the last sample on disk
+        self._non_finite: NonFiniteSample | None = None  # a complete result holds none
+        self._bad_time = math.nan
 
     @property
     def closed(self) -> bool:
@@ -249,11 +255,39 @@ class HDF5Sink:
 
     def append(self, time: np.ndarray, data: dict[str, np.ndarray]) -> None:
         time = np.asarray(time, dtype=float).reshape(-1)
+        if self._non_finite is not None:
+            return  # the run is ending at its first non-finite sample: nothing after it
         if self.progress is not None and len(time):
             self.progress(float(time[-1]))  # may raise RunStopped: nothing is half-done yet
         if self._write_error is not None or self._out_of_room is not None:
             raise self._write_error or self._out_of_room
         chunk = {name: self._checked(name, data, len(time)) for name in self._layout}
+        bad = self._first_non_finite(time, chunk)
+        if bad is not None:  # keep the samples before it, then end the run there
+            row, name = bad
+            time, chunk = time[:row], {k: v[:row] for k, v in chunk.items()}
+            self._non_finite = NonFiniteSample(
+                f"a non-finite value (nan or inf) in {name} at t = {self._bad_time:.9g}"
+                " s: the run fails at this instant (the samples before it are kept)")
+            self._store(time, chunk)
+            raise self._non_finite
+        self._store(time, chunk)
+
+    def _first_non_finite(self, time: np.ndarray,
+                          chunk: dict[str, np.ndarray]) -> tuple[int, str] | None:
+        """(row, dataset) of the first sample holding a nan or an inf, if any."""
+        first: tuple[int, str] | None = None
+        for name, values in ((TIME, time), *chunk.items()):
+            finite = np.isfinite(values).reshape(len(time), -1).all(axis=1)
+            if not finite.all():
+                row = int(np.argmin(finite))
+                if first is None or row < first[0]:
+                    first = (row, f"/{name}")
+        if first is not None:
+            self._bad_time = float(time[first[0]])
+        return first
+
+    def _store(self, time: np.ndarray, chunk: dict[str, np.ndarray]) -> None:
         self._buffer.append((time, chunk))
         self._buffered += len(time)
         if self._buffered >= self._buffer_rows:
@@ -365,6 +399,8 @@ class HDF5Sink:
                 self._flush_buffer()
             except ResultWriteError:
                 pass
+        if self._non_finite is not None:
+            status, message = STATUS_FAILED, str(self._non_finite)
         if self._out_of_room is not None:
             status = STATUS_FAILED
             message = str(self._out_of_room.strerror)  # the cause, whatever the engine says

@@ -193,3 +193,29 @@ def test_max_wall_ends_a_run_as_failed_naming_the_budget(tmp_path):
     assert done.returncode == 1, done.stderr
     status, message, samples = stored(tmp_path / "out.h5")
     assert status == "failed" and "--max-wall" in message and samples > 0
+
+
+def test_progress_moves_with_each_block_of_samples(monkeypatch, tmp_path):
+    """A 1e7 s coast is one segment: the bar follows the samples the result file receives,
+    not only the segment ends (the engine calls progress at those)."""
+    from io import StringIO
+
+    import numpy as np
+    from rich.console import Console
+
+    from propdyn.cli import run as run_module
+    from propdyn.engine.output import SeriesSpec
+    from propdyn.results.hdf5 import HDF5Sink
+
+    monkeypatch.setattr(run_module, "PROGRESS_DELAY", 0.0)
+    terminal = Console(file=StringIO(), force_terminal=True, width=100)
+    sink = HDF5Sink(tmp_path / "p.h5", 'name = "x"\n', "0" * 64)
+    with run_module.RunProgress(console=terminal, t_end=1e7) as progress:
+        sink.progress = progress.at
+        sink.begin({"hub/mass": SeriesSpec((), "kg")})
+        seen = []
+        for start in (0.0, 2048.0, 4096.0):
+            times = start + np.arange(2048.0)
+            sink.append(times, {"hub/mass": np.ones(2048)})
+            seen.append(progress._bar.tasks[0].completed)
+    assert seen == [2047.0, 4095.0, 6143.0]

@@ -269,3 +269,26 @@ def test_leftover_running_file_is_refused(tmp_path):
     assert_refused(path, "status is 'running'")
     with pytest.raises(ResultFileError):
         read_result(path, allow_failed=True)
+
+
+def test_a_non_finite_sample_ends_the_run_failed_naming_the_dataset(tmp_path):
+    """A complete result never holds nan or inf: the writer keeps the samples before the
+    first non-finite one and closes the file failed, naming the dataset and the time."""
+    from propdyn.results.hdf5 import NonFiniteSample
+
+    layout = {"hub/r_BN_N": SeriesSpec((3,), "m"), "hub/mass": SeriesSpec((), "kg")}
+    sink = HDF5Sink(tmp_path / "nf.h5", 'name = "x"\n', "0" * 64)
+    sink.begin(layout)
+    time = np.arange(10.0)
+    r = np.ones((10, 3))
+    r[7, 1] = np.inf
+    sink.append(time[:5], {"hub/r_BN_N": r[:5], "hub/mass": np.ones(5)})
+    with pytest.raises(NonFiniteSample):
+        sink.append(time[5:], {"hub/r_BN_N": r[5:], "hub/mass": np.ones(5)})
+    sink.append(time[5:], {"hub/r_BN_N": r[5:], "hub/mass": np.ones(5)})  # ignored now
+    sink.finish(RunStats(), {})  # what an engine that did not notice would do
+    stored = read_result(tmp_path / "nf.h5", allow_failed=True)
+    assert stored.status == "failed"
+    assert "/hub/r_BN_N at t = 7" in stored.message
+    np.testing.assert_array_equal(stored.time, np.arange(7.0))
+    assert np.isfinite(stored.series["hub/r_BN_N"]).all()
