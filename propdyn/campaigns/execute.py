@@ -59,6 +59,7 @@ def execute_run(task: RunTask) -> RunOutcome:
     sink = HDF5Sink(task.result_path, task.scenario_toml, task.scenario_sha256, task.attrs)
     check = run_control.OneShotCheck()  # in Python between compiled calls: safe to raise
     sink.progress = check
+    sink.refuse_non_finite = True  # a complete result never holds nan or inf
     try:
         scenario = scenario_from_data(tomllib.loads(task.scenario_toml), task.run_id)
         model = compile_model(scenario)

@@ -61,8 +61,8 @@ def _check_folder_to_make(folder: Path) -> None:
     if not parent.is_dir():
         raise OutputPathError(folder, f"{parent} is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
-        what = "is not writable" if parent == folder.absolute() else f"folder {parent} is not writable"
-        raise OutputPathError(folder, what)
+        raise OutputPathError(folder, "is not writable" if parent == folder.absolute()
+                              else f"folder {parent} is not writable")
 
 
 def _existing_parent(path: Path) -> Path:

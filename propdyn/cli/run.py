@@ -27,6 +27,7 @@ from propdyn.results.hdf5 import (
     OutputPathError,
     ResultWriteError,
     estimated_file_bytes,
+    format_bytes,
     open_result,
     read_result,
     sample_count,
@@ -81,6 +82,7 @@ def _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict) -
     with RunProgress(enabled=not quiet, t_end=loaded.scenario.simulation.duration,
                      max_wall=max_wall) as progress:
         sink.progress = progress.at
+        sink.refuse_non_finite = True  # a complete result never holds nan or inf
         stopped = simulate_into(loaded, sink, progress)
     if sink.status is None:  # no result could be written at all (said already)
         raise typer.Exit(FAILED_RUN_EXIT)
@@ -165,12 +167,12 @@ def check_output_size(model, loaded: LoadedScenario, out: Path) -> None:
     free = free_bytes(out.parent)
     problems = []
     if size > free:
-        problems.append(f"{samples:.4g} samples would take up to {_bytes(size)}; the disk of "
-                        f"{out.parent} has {_bytes(free)} free")
+        problems.append(f"{samples:.4g} samples would take up to {format_bytes(size)}; the disk "
+                        f"of {out.parent} has {format_bytes(free)} free")
     memory, needed = available_memory_bytes(), GRID_BYTES_PER_SAMPLE * samples
     if memory is not None and needed > memory:
-        problems.append(f"the time grid of {samples:.4g} samples needs {_bytes(needed)} of "
-                        f"memory; {_bytes(memory)} is available")
+        problems.append(f"the time grid of {samples:.4g} samples needs {format_bytes(needed)} "
+                        f"of memory; {format_bytes(memory)} is available")
     if problems:
         fail_bad_input(ScenarioError(loaded.source, [
             Problem("simulation.output_interval", f"{p}: raise output_interval or shorten "
@@ -178,14 +180,6 @@ def check_output_size(model, loaded: LoadedScenario, out: Path) -> None:
 
 
 GRID_BYTES_PER_SAMPLE = 24  # the engine's sample times: arange, append and unique (3 doubles)
-
-
-def _bytes(n: float) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if n < 1024 or unit == "PiB":
-            return f"{n:.3g} {unit}"
-        n /= 1024
-    return f"{n:.3g} PiB"
 
 
 def _fail_if_open(sink: HDF5Sink, message: str) -> None:

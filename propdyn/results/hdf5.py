@@ -218,6 +218,9 @@ class HDF5Sink:
         self.temp_path = temporary_path(self.path)
         self.replaced_nothing_complete = True  # False: a failed run went beside a complete one
         self.progress = None  # optional callable(t): told the time of each sample appended
+        # True (the CLI's runs): a nan or inf ends the run failed, naming the dataset; off for
+        # writers of test files that hold nan on purpose
+        self.refuse_non_finite = False
         self._root_attrs = {
             "propdyn_version": __version__,
             "format": FORMAT,
@@ -262,7 +265,7 @@ class HDF5Sink:
         if self._write_error is not None or self._out_of_room is not None:
             raise self._write_error or self._out_of_room
         chunk = {name: self._checked(name, data, len(time)) for name in self._layout}
-        bad = self._first_non_finite(time, chunk)
+        bad = self._first_non_finite(time, chunk) if self.refuse_non_finite else None
         if bad is not None:  # keep the samples before it, then end the run there
             row, name = bad
             time, chunk = time[:row], {k: v[:row] for k, v in chunk.items()}
@@ -364,7 +367,7 @@ class HDF5Sink:
             self._out_of_room = ResultWriteError(
                 errno.EFBIG if "ulimit" in limit else errno.ENOSPC,
                 f"stopped at t = {time[rows - 1] if rows else self._last_time:.9g} s, before "
-                f"the result file outgrew {limit} ({_bytes(room)} were left); the samples "
+                f"the result file outgrew {limit} ({format_bytes(room)} were left); the samples "
                 "up to then are kept")
             raise self._out_of_room
         self._last_time = float(time[-1])
@@ -468,7 +471,8 @@ class HDF5Sink:
             group.attrs[key] = float(value)
 
 
-def _bytes(n: float) -> str:
+def format_bytes(n: float) -> str:
+    """A byte count for people: 1.5 GiB."""
     for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
         if abs(n) < 1024 or unit == "TiB":
             return f"{n:.4g} {unit}"
@@ -616,8 +620,9 @@ def _check_summary(path: Path, handle: h5py.File) -> None:
     for key, value in group.attrs.items():
         value = np.asarray(value)
         if value.shape != () or value.dtype.kind not in "fiu":
+            shown = _shown(_plain(value[()] if value.shape == () else value))
             raise ResultFileError(path, f"summary attribute {key!r} must be a number; it is "
-                                        f"{_shown(_plain(value[()] if value.shape == () else value))}")
+                                        f"{shown}")
 
 
 def _shown(value: object) -> str:

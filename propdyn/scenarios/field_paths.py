@@ -194,7 +194,8 @@ def _index(node: Any, step: int | ByName, done: list[PathStep]) -> int:
         for index, item in enumerate(node):
             if isinstance(item, dict) and item.get("name") == step.name:
                 return index
-        names = [str(item.get("name")) for item in node if isinstance(item, dict) and "name" in item]
+        names = [str(item.get("name")) for item in node
+                 if isinstance(item, dict) and "name" in item]
         raise FieldPathError(where, f"no element of {where} is named {step.name!r}"
                                     f"{_suggestion(step.name, names)} (names: "
                                     f"{', '.join(names) or 'none'})")

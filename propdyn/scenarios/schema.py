@@ -38,6 +38,7 @@ UNIT_TOLERANCE = 1e-6  # unit vectors and orthonormal frames, as the format prom
 SYMMETRY_TOLERANCE = 1e-9  # relative to the largest entry of the matrix
 FEED_SUM_TOLERANCE = 1e-9  # a column of [A] conserves mass (ERRATA 5)
 FILL_TOLERANCE = 1e-9  # relative: an initial mass equal to the full tank's is allowed
+PARALLEL_TOLERANCE = 1e-12  # relative |r x v|: r and v parallel (no orbit plane)
 TIME_TOLERANCE = 1e-12  # relative: start + duration rounding must not reject a burn that fits
 
 
@@ -779,9 +780,14 @@ def _orbit_fits_environment(s: Scenario) -> list[tuple[Loc, str]]:
 
 def _velocity_needs_orbit(s: Scenario) -> list[tuple[Loc, str]]:
     orbit = s.initial.orbit
-    if orbit is not None and not orbit.uses_elements and not any(orbit.v_BN_N):
+    radial = orbit is not None and not orbit.uses_elements and any(orbit.v_BN_N) and float(
+        np.linalg.norm(np.cross(orbit.r_BN_N, orbit.v_BN_N))) <= PARALLEL_TOLERANCE * float(
+        np.linalg.norm(orbit.r_BN_N) * np.linalg.norm(orbit.v_BN_N))
+    if orbit is not None and not orbit.uses_elements and (not any(orbit.v_BN_N) or radial):
         reason = ("needs a velocity: initial.orbit.v_BN_N is zero, so the velocity direction "
-                  "is undefined at the start")
+                  "is undefined at the start") if not radial else (
+            "needs an orbit plane: initial.orbit.r_BN_N and v_BN_N are parallel, so the "
+            "velocity frame (along v, normal r x v) is undefined")
         problems = [(("burn", i, "attitude"), reason)
                     for i, b in enumerate(s.burn) if b.attitude == "velocity"]
         if s.control is not None and s.control.reference == "velocity":

@@ -58,6 +58,8 @@ CASES = {  # file stem: (scenario data or TOML text, the path named, words of th
     "no_orbit": (_with(coast(), ("initial",), {}), "initial.orbit", "centre"),
     "burn_from_rest": (_burn_from_rest(), "burn[0].attitude", "v_BN_N is zero"),
     "no_torque": (_no_torque_authority(), "control.thrusters", "cannot produce torque"),
+    "radial_burn": (_with(_burn_from_rest(), ("initial", "orbit", "v_BN_N"), [40.0, 0.0, 0.0]),
+                    "burn[0].attitude", "parallel"),
     "atol": (_with(coast(), ("simulation", "atol"), 5e-324), "simulation.atol", "1e-30"),
     "rtol": (_with(coast(), ("simulation", "rtol"), 1e-20), "simulation.rtol", "1e-14"),
     "exit_radius": (_with(_burn_from_rest(), ("thruster",), [{

@@ -278,6 +278,7 @@ def test_a_non_finite_sample_ends_the_run_failed_naming_the_dataset(tmp_path):
 
     layout = {"hub/r_BN_N": SeriesSpec((3,), "m"), "hub/mass": SeriesSpec((), "kg")}
     sink = HDF5Sink(tmp_path / "nf.h5", 'name = "x"\n', "0" * 64)
+    sink.refuse_non_finite = True  # as the CLI's runs and the campaign's set it
     sink.begin(layout)
     time = np.arange(10.0)
     r = np.ones((10, 3))
