@@ -9,7 +9,8 @@ from typing import NoReturn
 import typer
 
 from propdyn.cli.errors import BAD_INPUT_EXIT
-from propdyn.results.hdf5 import ResultFileError, read_result
+from propdyn.cli.outputs import report_folder
+from propdyn.results.hdf5 import OutputPathError, ResultFileError, read_result
 
 
 def fail_unreadable(err: ResultFileError) -> NoReturn:
@@ -28,6 +29,8 @@ def report(
     labels: list[str] = typer.Option([], "--label", metavar="TEXT",
                                      help="Name of each run in a comparison, in file order "
                                           "(repeat: --label full --label quasi-static)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", metavar="",
+                               help="No message unless an error."),
 ) -> None:
     """Write one PNG per figure and report.pdf (failed runs too: their data up to the end).
 
@@ -49,10 +52,17 @@ def report(
     first = result_files[0]
     suffix = "report" if len(results) == 1 else "comparison"
     out_dir = out_dir if out_dir is not None else first.with_name(f"{first.stem}-{suffix}")
+    try:  # before drawing anything: `-o RESULT.h5` (a file) or a read-only folder is exit 2
+        report_folder(out_dir)
+    except OutputPathError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(BAD_INPUT_EXIT) from None
     if len(results) == 1:
         written = write_report(results[0], out_dir, title)
     else:
         written = write_report(results, out_dir, title, labels=labels or None)
+    if quiet:
+        return
     for result_file, result in zip(result_files, results):
         if result.status != "complete":
             typer.echo(f"note: {result_file} is a {result.status} run: {result.message}", err=True)

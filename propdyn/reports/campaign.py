@@ -331,7 +331,7 @@ def write_campaign_report(rows: list[dict[str, Any]], out_dir: str | os.PathLike
 
 def summary_page(rows: list[dict[str, Any]], title: str) -> Figure:
     figure = new_figure("")
-    figure.text(0.05, 0.94, title, fontsize=16, weight="bold")
+    figure.text(0.05, 0.94, title, fontsize=16, weight="bold", parse_math=False)
     figure.text(0.05, 0.89, "\n".join(_summary_lines(rows)), fontsize=8, family="monospace",
                 va="top")
     return figure

@@ -71,15 +71,20 @@ def summary_page(run: Run | Result, title: str, scenario: dict | None = None) ->
     integrator statistics); right: every key figure with its unit, then the events."""
     run = run if isinstance(run, Run) else Run(run, scenario=scenario or {})
     figure = new_figure("")
-    figure.text(0.05, 0.94, title, fontsize=18, weight="bold")
+    # parse_math=False: a user's text ("a $\frac{$ b") is drawn as written, never as mathtext
+    figure.text(0.05, 0.94, title, fontsize=18, weight="bold", parse_math=False)
     description = run.scenario.get("description", "")
     if description:
-        figure.text(0.05, 0.905, description, fontsize=11, style="italic", wrap=True)
+        # wrapped text measures its lines as mathtext whatever parse_math says: escape "$"
+        figure.text(0.05, 0.905, description.replace("$", r"\$"), fontsize=11, style="italic",
+                    wrap=True)
     left = _table(_run_rows(run) + [("", "")] + [("integrator statistics", "")]
                   + _stats_rows(run.result))
-    figure.text(0.05, 0.86, "\n".join(left), fontsize=9, family="monospace", va="top")
+    figure.text(0.05, 0.86, "\n".join(left), fontsize=9, family="monospace", va="top",
+                parse_math=False)
     right = _table(key_figure_rows(run.result)) + [""] + event_lines(run)
-    figure.text(0.52, 0.86, "\n".join(right), fontsize=9, family="monospace", va="top")
+    figure.text(0.52, 0.86, "\n".join(right), fontsize=9, family="monospace", va="top",
+                parse_math=False)
     return figure
 
 

@@ -192,7 +192,7 @@ def new_figure(title: str) -> Figure:
     figure = Figure(figsize=PAGE_SIZE, dpi=PAGE_DPI)
     FigureCanvasAgg(figure)
     figure.subplots_adjust(**MARGINS)
-    figure.suptitle(title, fontsize=13, y=0.975)
+    figure.suptitle(title, fontsize=13, y=0.975, parse_math=False)
     return figure
 
 

@@ -1,5 +1,8 @@
 """Read a scenario (a file or a built-in), apply `--set` overrides, validate it.
 
+The field-path language of the overrides is in field_paths.py, the TOML writer that
+re-serialises an overridden scenario in toml_writer.py; both are re-exported here.
+
 Every bad input ends as one `ScenarioError` listing all the problems found, each with its
 TOML path and a reason in plain words. The text actually run is kept (re-serialised as TOML
 when overrides changed it) so that a result file can store it and reproduce the run.
@@ -7,31 +10,37 @@ when overrides changed it) so that a result file can store it and reproduce the 
 
 from __future__ import annotations
 
-import copy
-import datetime
+import difflib
 import hashlib
-import math
 import re
 import tomllib
+import typing
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Iterable
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from propdyn.scenarios.errors import Problem, ScenarioError
+from propdyn.scenarios.field_paths import (  # noqa: F401  (re-exported: the loader's API)
+    ByName,
+    FieldPathError,
+    PathStep,
+    apply_overrides,
+    format_field_path,
+    parse_field_path,
+    parse_toml_value,
+    set_field,
+)
 from propdyn.scenarios.schema import (
     NAME_PATTERN,
     SCENARIO_NAME_PATTERN,
     TANK_MODELS,
-    ByName,
     FieldProblems,
-    PathStep,
     Scenario,
-    format_field_path,
-    parse_field_path,
 )
+from propdyn.scenarios.toml_writer import _toml_value, dump_toml  # noqa: F401  (re-exported)
 
 BUILTIN_PREFIX = "builtin:"
 
@@ -68,7 +77,14 @@ def builtin_path(name: str) -> Path:
 
 
 def _no_such_builtin(name: str) -> str:
-    return f"no built-in scenario named {name!r} (built-ins: {', '.join(builtin_names())})"
+    return (f"no built-in scenario named {name!r}{did_you_mean(name, builtin_names())} "
+            f"(built-ins: {', '.join(builtin_names())})")
+
+
+def did_you_mean(word: str, known: Iterable[str]) -> str:
+    """"; did you mean 'x'?" for the closest known word, or "" when none is close."""
+    close = difflib.get_close_matches(word, list(known), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 # ---------------------------------------------------------------------------------- loading
@@ -82,8 +98,29 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> LoadedSc
     data, set_paths = apply_overrides(data, overrides, label)
     text = dump_toml(data) if overrides else original
     scenario = scenario_from_data(data, label, set_paths)
+    check_torque_authority(scenario, label)
     digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
     return LoadedScenario(scenario=scenario, toml_text=text, source=label, sha256=digest)
+
+
+def check_torque_authority(scenario: Scenario, label: str) -> None:
+    """`[control] thrusters` must torque about every body axis. The check is the engine's
+    (its compile step, with the mass properties at t = 0); run here, at validation, it is
+    bad input (exit 2) instead of a failed run. Imports the engine only for such scenarios."""
+    if scenario.control is None or not scenario.control.thrusters:
+        return
+    from propdyn.engine.compile import compile_model
+
+    try:
+        compile_model(scenario, source=label)
+    except ValueError as exc:  # the force mapping's: no torque at all about B
+        if "torque" not in str(exc):
+            raise
+        names = ", ".join(scenario.control.thrusters)
+        raise ScenarioError(label, [Problem("control.thrusters", (
+            f"the thrusters {names} cannot produce torque ({exc}); the attitude cannot be "
+            "controlled with them: add or turn thrusters, or leave thrusters empty for an "
+            "ideal torque"))]) from None
 
 
 def _read_source(source: str | Path) -> tuple[str, str]:
@@ -99,7 +136,7 @@ def _read_source(source: str | Path) -> tuple[str, str]:
 
 def _read_text(path: Path, label: str) -> str:
     try:
-        return path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8").removeprefix(BOM)  # editors may write one
     except UnicodeDecodeError as exc:
         raise ScenarioError(label, [Problem("", f"not UTF-8 text ({exc.reason} at byte "
                                                 f"{exc.start})")]) from None
@@ -107,6 +144,7 @@ def _read_text(path: Path, label: str) -> str:
         raise ScenarioError(label, [Problem("", f"cannot read: {exc.strerror}")]) from None
 
 
+BOM = "\ufeff"
 _TOML_POSITION = re.compile(r"^(.*) \(at line (\d+), column (\d+)\)$")
 
 
@@ -115,6 +153,19 @@ def _parse_toml(text: str, label: str) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(label, [Problem("", _syntax_reason(str(exc)))]) from None
+    except (RecursionError, ValueError) as exc:
+        raise ScenarioError(label, [Problem("", unreadable_toml_reason(exc))]) from None
+
+
+def unreadable_toml_reason(exc: Exception) -> str:
+    """What tomllib cannot read although it is TOML: too deep, or too long an integer."""
+    if isinstance(exc, RecursionError):
+        return "arrays or tables nested too deeply to read (a scenario needs at most 3 levels)"
+    digits = re.search(r"limit \((\d+) digits\)", str(exc))
+    if digits:
+        return (f"an integer with more than {digits[1]} digits; no field takes one (numbers "
+                "beyond 1.8e308 are not doubles either)")
+    return f"cannot read this TOML: {exc}"
 
 
 def _syntax_reason(message: str) -> str:
@@ -141,114 +192,6 @@ def _mark_override(problem: Problem, set_paths: list[str]) -> Problem:
     return problem
 
 
-# -------------------------------------------------------------------------------- overrides
-
-
-def apply_overrides(data: dict[str, Any], overrides: Iterable[str],
-                    label: str = "<overrides>") -> tuple[dict[str, Any], list[str]]:
-    """A copy of `data` with each `path=value` applied, and the canonical path of each."""
-    data = copy.deepcopy(data)
-    paths, problems = [], []
-    for override in overrides:
-        try:
-            path_text, value = _split_override(override)
-            paths.append(set_field(data, path_text, value))
-        except FieldPathError as exc:
-            problems.append(Problem(exc.path, f"--set {override!r}: {exc.reason}"))
-    if problems:
-        raise ScenarioError(label, problems)
-    return data, paths
-
-
-class FieldPathError(ValueError):
-    """A field path or value that cannot be applied to the raw data (`path`: how far it got)."""
-
-    def __init__(self, path: str, reason: str):
-        super().__init__(reason)
-        self.path, self.reason = path, reason
-
-
-_BARE_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")
-
-
-def _split_override(override: str) -> tuple[str, Any]:
-    path, sep, text = override.partition("=")
-    if not sep or not path.strip():
-        raise FieldPathError("", "expected PATH=VALUE, e.g. simulation.duration=200")
-    return path.strip(), parse_toml_value(text.strip(), path.strip())
-
-
-def parse_toml_value(text: str, path: str = "") -> Any:
-    """A TOML value; a bare word that is not TOML (rk4) is taken as a string for convenience."""
-    try:
-        parsed = tomllib.loads(f"value = {text}")
-    except tomllib.TOMLDecodeError:
-        if _BARE_WORD.fullmatch(text):
-            return text
-        raise FieldPathError(path, f"{text!r} is not a TOML value") from None
-    if list(parsed) != ["value"]:
-        raise FieldPathError(path, f"{text!r} is not a single TOML value")
-    return parsed["value"]
-
-
-def set_field(data: dict[str, Any], path: str, value: Any) -> str:
-    """Set the field at `path` (syntax of parse_field_path) in raw data; returns the path with
-    names resolved to indices. Missing tables on the way are created; arrays are not."""
-    try:
-        steps = parse_field_path(path)
-    except ValueError as exc:
-        raise FieldPathError(path, str(exc)) from None
-    node, done = data, []
-    for step, following in zip(steps[:-1], steps[1:]):
-        node, resolved = _descend(node, step, isinstance(following, str), done)
-        done.append(resolved)
-    done.append(_assign(node, steps[-1], value, done))
-    return format_field_path(tuple(done))
-
-
-def _descend(node: Any, step: PathStep, table_follows: bool,
-             done: list[PathStep]) -> tuple[Any, PathStep]:
-    if isinstance(step, str):
-        where = format_field_path(tuple(done + [step]))
-        if not isinstance(node, dict):
-            raise FieldPathError(where, f"{format_field_path(tuple(done))} is not a table")
-        if step not in node and not table_follows:
-            raise FieldPathError(where, f"the scenario has no {where}, so it has no elements")
-        child = node.setdefault(step, {})
-        if not isinstance(child, (dict, list)):
-            raise FieldPathError(where, f"{where} is a value, not a table or an array")
-        return child, step
-    index = _index(node, step, done)
-    return node[index], index
-
-
-def _assign(node: Any, step: PathStep, value: Any, done: list[PathStep]) -> PathStep:
-    if isinstance(step, str):
-        if not isinstance(node, dict):
-            raise FieldPathError(format_field_path(tuple(done + [step])),
-                                 f"{format_field_path(tuple(done))} is not a table")
-        node[step] = value
-        return step
-    index = _index(node, step, done)
-    node[index] = value
-    return index
-
-
-def _index(node: Any, step: int | ByName, done: list[PathStep]) -> int:
-    where = format_field_path(tuple(done))
-    if not isinstance(node, list):
-        raise FieldPathError(where, f"{where} is not an array")
-    if isinstance(step, ByName):
-        for index, item in enumerate(node):
-            if isinstance(item, dict) and item.get("name") == step.name:
-                return index
-        raise FieldPathError(where, f"no element of {where} is named {step.name!r}")
-    if step >= len(node):
-        raise FieldPathError(where, f"{where} has {len(node)} element(s); there is no "
-                                    f"{where}[{step}]")
-    return step
-
-
 # ----------------------------------------------------------------- validation error wording
 
 
@@ -260,12 +203,47 @@ def _problems_from(exc: ValidationError, data: Any) -> list[Problem]:
         if isinstance(found, FieldProblems):
             entries = [(loc + rel, reason) for rel, reason in found.problems]
         else:
-            entries = [(loc + _extra_loc(error), _reason(error))]
+            reason = _reason(error)
+            if error["type"] == "extra_forbidden":
+                reason += did_you_mean(str(loc[-1]), _known_keys(loc[:-1], data))
+            entries = [(loc + _extra_loc(error), reason)]
         for where, reason in entries:
             problem = Problem(_toml_path(where, data), reason)
             if problem not in problems:
                 problems.append(problem)
     return problems
+
+
+def _known_keys(loc: tuple[Any, ...], data: Any) -> list[str]:
+    """The keys the format allows in the table at `loc` (pydantic's location)."""
+    models: list[type[BaseModel]] = [Scenario]
+    node = data
+    for item in loc:
+        if _is_union_tag(node, item):
+            continue
+        node = _child(node, item)
+        if isinstance(item, int):
+            continue
+        models = [m for model in models if item in model.model_fields
+                  for m in _models_in(model.model_fields[item].annotation)]
+        tag = node.get("model", node.get("distribution")) if isinstance(node, dict) else None
+        tagged = [m for m in models if tag is not None and _tag_of(m) == tag]
+        models = tagged or models
+    return sorted({key for model in models for key in model.model_fields})
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in typing.get_args(annotation) for m in _models_in(arg)]
+
+
+def _tag_of(model: type[BaseModel]) -> Any:
+    for key in ("model", "distribution"):
+        field = model.model_fields.get(key)
+        if field is not None and typing.get_origin(field.annotation) is typing.Literal:
+            return typing.get_args(field.annotation)[0]
+    return None
 
 
 def _extra_loc(error: dict[str, Any]) -> tuple[str, ...]:
@@ -326,6 +304,8 @@ _PATTERNS = {
 
 def _reason(error: dict[str, Any]) -> str:
     kind, ctx, given = error["type"], error.get("ctx") or {}, error.get("input")
+    if kind == "float_type" and isinstance(given, int) and not isinstance(given, bool):
+        return f"{_shown(given)} is beyond the range of a double (about 1.8e308)"
     if kind in _PLAIN_TYPES:
         return _PLAIN_TYPES[kind] + ("" if kind in ("missing", "extra_forbidden")
                                      else f"; got {_shown(given)}")
@@ -363,96 +343,3 @@ def _is_emittable(value: Any) -> bool:
     except TypeError:
         return False
     return True
-
-
-# --------------------------------------------------------------------------- TOML emitter
-
-
-def dump_toml(data: dict[str, Any]) -> str:
-    """TOML text that tomllib reads back as `data` exactly (floats keep repr precision).
-
-    Tables become [sections] and arrays of tables [[sections]]; inside an array-of-tables
-    element everything is written inline, which is always valid and keeps each element whole.
-    """
-    lines: list[str] = []
-    _emit_table(lines, (), data)
-    return "\n".join(lines).lstrip("\n") + "\n"
-
-
-def _emit_table(lines: list[str], path: tuple[str, ...], table: dict[str, Any]) -> None:
-    sections = {k: v for k, v in table.items() if _is_table(v) or _is_table_array(v)}
-    for key, value in table.items():
-        if key not in sections:
-            lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
-    for key, value in sections.items():
-        child = path + (key,)
-        if _is_table(value):
-            if not value or any(not (_is_table(v) or _is_table_array(v)) for v in value.values()):
-                lines += ["", f"[{_dotted(child)}]"]
-            _emit_table(lines, child, value)
-        else:
-            for element in value:
-                lines += ["", f"[[{_dotted(child)}]]"]
-                lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in element.items()]
-
-
-def _is_table(value: Any) -> bool:
-    return isinstance(value, dict)
-
-
-def _is_table_array(value: Any) -> bool:
-    return isinstance(value, (list, tuple)) and bool(value) and all(map(_is_table, value))
-
-
-def _dotted(path: tuple[str, ...]) -> str:
-    return ".".join(_toml_key(k) for k in path)
-
-
-_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
-
-
-def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.fullmatch(key) else _toml_string(key)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return _toml_float(value)
-    if isinstance(value, str):
-        return _toml_string(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        items = ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items())
-        return "{ " + items + " }" if items else "{}"
-    if isinstance(value, (datetime.date, datetime.time)):  # datetime is a date
-        return value.isoformat()
-    raise TypeError(f"cannot write {type(value).__name__} as TOML")
-
-
-def _toml_float(value: float) -> str:
-    if math.isnan(value):
-        return "nan"
-    if math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    return repr(value)  # shortest text that reads back as the same double
-
-
-_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f",
-            "\r": "\\r"}
-
-
-def _toml_string(text: str) -> str:
-    return '"' + "".join(_escape(c) for c in text) + '"'
-
-
-def _escape(char: str) -> str:
-    if char in _ESCAPES:
-        return _ESCAPES[char]
-    if ord(char) < 0x20 or ord(char) == 0x7F:
-        return f"\\u{ord(char):04X}"
-    return char

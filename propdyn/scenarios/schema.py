@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import re
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal, Union
 
@@ -25,12 +24,21 @@ from pydantic import (
     model_validator,
 )
 
+from propdyn.scenarios.field_paths import (  # noqa: F401  (re-exported for older imports)
+    ByName,
+    PathStep,
+    field_value,
+    format_field_path,
+    parse_field_path,
+)
+
 G0 = 9.80665  # [m/s^2] standard gravity, in every Isp relation
 
 UNIT_TOLERANCE = 1e-6  # unit vectors and orthonormal frames, as the format promises
 SYMMETRY_TOLERANCE = 1e-9  # relative to the largest entry of the matrix
 FEED_SUM_TOLERANCE = 1e-9  # a column of [A] conserves mass (ERRATA 5)
 FILL_TOLERANCE = 1e-9  # relative: an initial mass equal to the full tank's is allowed
+PARALLEL_TOLERANCE = 1e-12  # relative |r x v|: r and v parallel (no orbit plane)
 TIME_TOLERANCE = 1e-12  # relative: start + duration rounding must not reject a burn that fits
 
 
@@ -157,6 +165,35 @@ def _fmt(values: Any) -> str:
     return "[" + ", ".join(f"{v:.6g}" for v in values) + "]"
 
 
+def _within(low: float | None = None, high: float | None = None, why: str = ""):
+    """A bound that numbers can be stated to respect, with the reason for it in the message
+    (what cannot be integrated, sampled or stored)."""
+
+    def check(value: Any) -> Any:
+        if value is None:
+            return value
+        if low is not None and value < low:
+            raise ValueError(f"must be at least {low:g}; got {value:g} ({why})")
+        if high is not None and value > high:
+            raise ValueError(f"must be at most {high:g}; got {value:g} ({why})")
+        return value
+
+    return AfterValidator(check)
+
+
+MIN_RTOL = 1e-14
+MIN_ATOL = 1e-30
+MIN_CONTROL_PERIOD = 1e-4  # [s]
+MAX_SAMPLES = 1_000_000_000  # stored samples per run
+MAX_RK4_STEPS = 10_000_000_000
+MAX_CONTROL_TICKS = 100_000_000
+MAX_EXIT_RADIUS = 100.0  # [m]
+MAX_THRUST = 1e10  # [N]
+MAX_MU = 1e22  # [m^3/s^2]
+MIN_PENDULUM_LENGTH = 1e-4  # [m]
+MIN_TRUNCATION = 0.1  # [sigma]
+MAX_RUNS = 1_000_000
+
 UnitVec3 = Annotated[Vec3, AfterValidator(_unit)]
 RotationMatrix = Annotated[Mat3, AfterValidator(_rotation)]
 InertiaMatrix = Annotated[Mat3, AfterValidator(_inertia)]
@@ -228,8 +265,13 @@ class Simulation(StrictModel):
     duration: Positive = Field(description="[s] simulated time span, from t = 0")
     output_interval: Positive = Field(1.0, description="[s] spacing of the stored time series")
     integrator: Literal["dop853", "rk45", "rk4"] = "dop853"
-    rtol: Positive = Field(1e-10, description="relative tolerance of adaptive integrators")
-    atol: Positive = Field(1e-12, description="absolute tolerance of adaptive integrators")
+    rtol: Annotated[Positive, _within(MIN_RTOL, None, "below 1e-14 a double (precision "
+                                      "2.2e-16) cannot meet it and the step size "
+                                      "collapses")] = Field(
+        1e-10, description="relative tolerance of adaptive integrators")
+    atol: Annotated[Positive, _within(MIN_ATOL, None, "below 1e-30 the error test divides by "
+                                      "numbers near underflow and the step size collapses")] = \
+        Field(1e-12, description="absolute tolerance of adaptive integrators")
     step: Positive | None = Field(None, description="[s] rk4 step; max step for adaptive ones")
     mass_model: Literal["full", "quasi-static"] = "full"
 
@@ -237,13 +279,27 @@ class Simulation(StrictModel):
     def _rk4_needs_a_step(self) -> Simulation:
         if self.integrator == "rk4" and self.step is None:
             raise FieldProblems([(("step",), "required when integrator = \"rk4\"")])
+        problems = []
+        samples = self.duration / self.output_interval
+        if samples > MAX_SAMPLES:
+            problems.append((("output_interval",), (
+                f"{samples:.3g} samples (duration / output_interval) is more than "
+                f"{MAX_SAMPLES:.0e}: the time grid alone would take {24 * samples / 2**30:.3g} "
+                "GiB of memory; raise output_interval")))
+        if self.integrator == "rk4" and self.step is not None and \
+                self.duration / self.step > MAX_RK4_STEPS:
+            problems.append((("step",), f"{self.duration / self.step:.3g} steps of rk4 are more "
+                                        f"than {MAX_RK4_STEPS:.0e}: the run would not end"))
+        _raise_if_any(problems)
         return self
 
 
 class Environment(StrictModel):
     central_body: Literal["earth", "moon", "mars", "sun", "none"] = Field(
         "none", description="fixes mu and radius; \"none\" is free space (no gravity)")
-    mu: Positive | None = Field(None, description="[m^3/s^2] defaults to the body's")
+    mu: Annotated[Positive, _within(None, MAX_MU, "10^22 is 75 000 solar masses; larger values "
+                                    "overflow the gravity terms")] | None = Field(
+        None, description="[m^3/s^2] defaults to the body's")
     radius: Positive | None = Field(None, description="[m] equatorial; defaults to the body's")
     j2: NonNegative = Field(0.0, description="zonal harmonic J2; 0 = point mass")
 
@@ -398,9 +454,13 @@ class Thruster(StrictModel):
     name: Name
     r_NB_B: Vec3 = Field(description="[m] nozzle exit centre from B")
     exhaust_B: UnitVec3 = Field(description="unit exhaust direction; thrust acts opposite")
-    thrust: Positive = Field(description="[N] at full throttle")
+    thrust: Annotated[Positive, _within(None, MAX_THRUST, "300 times a Saturn V first stage; "
+                                        "larger values overflow the mass-flow terms")] = Field(
+        description="[N] at full throttle")
     isp: Positive = Field(description="[s] specific impulse")
-    exit_radius: Positive = Field(description="[m] nozzle exit radius (enters [K])")
+    exit_radius: Annotated[Positive, _within(None, MAX_EXIT_RADIUS, "no nozzle is larger; its "
+                                             "square enters [K] and would overflow")] = Field(
+        description="[m] nozzle exit radius (enters [K])")
     model: Literal["impulsive", "ramping"] = "impulsive"
     ramp_time: Positive | None = Field(None, description="[s] ramping only")
     feed: Feed = Field(description="its column of [A]: share drawn from each tank")
@@ -456,7 +516,9 @@ class Valve(StrictModel):
 class Pendulum(StrictModel):
     name: Name
     mass: Positive = Field(description="[kg]")
-    length: Positive = Field(description="[m]")
+    length: Annotated[Positive, _within(MIN_PENDULUM_LENGTH, None, "a slosh pendulum shorter "
+                                        "than 0.1 mm swings so fast that no step size can "
+                                        "follow it")] = Field(description="[m]")
     r_TB_B: Vec3 = Field(description="[m] d: tank centre, the pendulum pivot, from B")
     p1_B: UnitVec3
     p2_B: UnitVec3
@@ -489,7 +551,9 @@ def _pairs(items: dict) -> list:
 class Control(StrictModel):
     """Flight software: discrete MRP feedback, held between ticks."""
 
-    period: Positive = Field(description="[s] between ticks (zero-order hold)")
+    period: Annotated[Positive, _within(MIN_CONTROL_PERIOD, None, "faster than 10 kHz: each "
+                                        "tick starts a new integration segment")] = Field(
+        description="[s] between ticks (zero-order hold)")
     law: Literal["mrp_feedback"] = "mrp_feedback"
     K: Positive = Field(description="[N m] attitude gain")
     P: PerAxisGain = Field(description="[N m s] rate gain, scalar or per axis (stored per axis)")
@@ -521,7 +585,10 @@ class NormalDispersion(StrictModel):
     field: str = Field(description="scenario path, e.g. tank[0].mass")
     distribution: Literal["normal"]
     sigma: PositiveScalarOrVec3 = Field(description="nominal + N(0, sigma) per component")
-    limit: Positive | None = Field(None, description="truncate at +-limit sigmas")
+    limit: Annotated[Positive, _within(MIN_TRUNCATION, None, "narrower than 0.1 sigma, fewer "
+                                       "than 8 % of the draws fall inside and rejection "
+                                       "sampling may not end")] | None = Field(
+        None, description="truncate at +-limit sigmas")
 
 
 class UniformDispersion(StrictModel):
@@ -542,71 +609,10 @@ Dispersion = Annotated[Union[NormalDispersion, UniformDispersion],
 
 
 class MonteCarlo(StrictModel):
-    runs: Annotated[Count, Field(ge=1)]
+    runs: Annotated[Count, Field(ge=1), _within(None, MAX_RUNS, "each run is a result file and "
+                                                "a table row, all planned up front")]
     seed: Annotated[Count, Field(ge=0)] = 0
     dispersion: list[Dispersion] = Field(default_factory=list)
-
-
-# -------------------------------------------------------------------------- field paths
-
-
-@dataclass(frozen=True)
-class ByName:
-    """A `[name]` selector in a field path: the element of an array whose `name` matches."""
-
-    name: str
-
-
-PathStep = Union[str, int, ByName]
-_SEGMENT = re.compile(r"([A-Za-z0-9_-]+)((?:\[[^\[\]]+\])*)")
-
-
-def parse_field_path(path: str) -> tuple[PathStep, ...]:
-    """`tank[main].r_TB_B[2]` -> ("tank", ByName("main"), "r_TB_B", 2)."""
-    steps: list[PathStep] = []
-    for segment in path.split("."):
-        match = _SEGMENT.fullmatch(segment.strip())
-        if match is None:
-            raise ValueError(f"malformed field path {path!r} (expected e.g. tank[0].mass)")
-        steps.append(match[1])
-        for selector in re.findall(r"\[([^\[\]]+)\]", match[2]):
-            selector = selector.strip()
-            steps.append(int(selector) if selector.isdigit() else ByName(selector))
-    return tuple(steps)
-
-
-def format_field_path(steps: tuple[PathStep, ...]) -> str:
-    text = ""
-    for step in steps:
-        if isinstance(step, str):
-            text += f".{step}" if text else step
-        else:
-            text += f"[{step.name if isinstance(step, ByName) else step}]"
-    return text
-
-
-def field_value(node: Any, path: str) -> Any:
-    """The value at a field path of a validated scenario (LookupError if there is none)."""
-    for step in parse_field_path(path):
-        node = _step_into(node, step)
-    return node
-
-
-def _step_into(node: Any, step: PathStep) -> Any:
-    if isinstance(step, str):
-        if not isinstance(node, BaseModel) or step not in type(node).model_fields:
-            raise LookupError(f"no field {step!r} here")
-        return getattr(node, step)
-    if not isinstance(node, (list, tuple)):
-        raise LookupError("not an array")
-    if isinstance(step, ByName):
-        for item in node:
-            if getattr(item, "name", None) == step.name:
-                return item
-        raise LookupError(f"no element named {step.name!r}")
-    if step >= len(node):
-        raise LookupError(f"index {step} out of range (there are {len(node)})")
-    return node[step]
 
 
 # -------------------------------------------------------------------------------- scenario
@@ -736,6 +742,11 @@ def _control_thrusters(s: Scenario) -> list[tuple[Loc, str]]:
         return []
     thrusters = {t.name for t in s.thruster}
     problems = []
+    ticks = s.simulation.duration / s.control.period
+    if ticks > MAX_CONTROL_TICKS:
+        problems.append((("control", "period"), f"{ticks:.3g} control ticks (duration / "
+                                                f"period) are more than {MAX_CONTROL_TICKS:.0e}: "
+                                                "the run would not end"))
     for index, name in enumerate(s.control.thrusters):
         if name not in thrusters:
             problems.append((("control", "thrusters", index),
@@ -748,7 +759,10 @@ def _control_thrusters(s: Scenario) -> list[tuple[Loc, str]]:
 def _orbit_fits_environment(s: Scenario) -> list[tuple[Loc, str]]:
     orbit, env = s.initial.orbit, s.environment
     if orbit is None:
-        return []
+        if env.central_body == "none":
+            return []
+        return [(("initial", "orbit"), f"required with central_body = \"{env.central_body}\" "
+                                       "(without it B would start at the body's centre)")]
     if env.central_body == "none":
         if orbit.uses_elements:  # free space: a position and velocity are fine, elements are not
             return [(("initial", "orbit"), "orbital elements need a central body: set "
@@ -765,7 +779,21 @@ def _orbit_fits_environment(s: Scenario) -> list[tuple[Loc, str]]:
 
 
 def _velocity_needs_orbit(s: Scenario) -> list[tuple[Loc, str]]:
-    if s.initial.orbit is not None:
+    orbit = s.initial.orbit
+    radial = orbit is not None and not orbit.uses_elements and any(orbit.v_BN_N) and float(
+        np.linalg.norm(np.cross(orbit.r_BN_N, orbit.v_BN_N))) <= PARALLEL_TOLERANCE * float(
+        np.linalg.norm(orbit.r_BN_N) * np.linalg.norm(orbit.v_BN_N))
+    if orbit is not None and not orbit.uses_elements and (not any(orbit.v_BN_N) or radial):
+        reason = ("needs a velocity: initial.orbit.v_BN_N is zero, so the velocity direction "
+                  "is undefined at the start") if not radial else (
+            "needs an orbit plane: initial.orbit.r_BN_N and v_BN_N are parallel, so the "
+            "velocity frame (along v, normal r x v) is undefined")
+        problems = [(("burn", i, "attitude"), reason)
+                    for i, b in enumerate(s.burn) if b.attitude == "velocity"]
+        if s.control is not None and s.control.reference == "velocity":
+            problems.append((("control", "reference"), reason))
+        return problems
+    if orbit is not None:
         return []
     reason = "needs an [initial.orbit] (the velocity and the nadir are undefined otherwise)"
     problems = [(("burn", i, "attitude"), reason)
@@ -788,11 +816,26 @@ def _dispersions_resolve(s: Scenario) -> list[tuple[Loc, str]]:
     return problems
 
 
+CONSTRAINED_FIELDS = {  # fields whose components cannot be drawn one by one, and why
+    "dcm_TB": "a rotation matrix (its rows must stay orthonormal)",
+    "inertia_Bc_B": "a symmetric matrix (a row drawn alone breaks the symmetry)",
+    "damping": "a symmetric matrix (a row drawn alone breaks the symmetry)",
+    "exhaust_B": "a unit vector (a drawn vector is not of norm 1)",
+    "direction_N": "a unit vector (a drawn vector is not of norm 1)",
+    "p1_B": "one axis of an orthonormal frame", "p2_B": "one axis of an orthonormal frame",
+    "p3_B": "one axis of an orthonormal frame",
+}
+
+
 def _dispersion_problems(s: Scenario, dispersion: Any) -> list[tuple[Loc, str]]:
     try:
         value = field_value(s, dispersion.field)
     except (ValueError, LookupError) as exc:
         return [(("field",), f"{dispersion.field!r} is not a field of this scenario: {exc}")]
+    names = [step for step in parse_field_path(dispersion.field) if isinstance(step, str)]
+    if names and names[-1] in CONSTRAINED_FIELDS:
+        return [(("field",), f"{dispersion.field!r} is part of {CONSTRAINED_FIELDS[names[-1]]}; "
+                             "every drawn run would be invalid: disperse another field")]
     is_vector = isinstance(value, tuple) and len(value) == 3 and all(
         isinstance(c, float) for c in value)
     if not (isinstance(value, float) or is_vector):
