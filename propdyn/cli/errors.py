@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 import typer
 
 from propdyn.scenarios.errors import ScenarioError
-from propdyn.scenarios.load import LoadedScenario
-from propdyn.scenarios.plausibility import plausibility_warnings
+
+if TYPE_CHECKING:  # the loader pulls in pydantic: `list`, `show` and `--help` never need it
+    from propdyn.scenarios.load import LoadedScenario
 
 STRICT_OPTION = typer.Option(False, "--strict", metavar="",
                              help="Treat plausibility warnings (likely unit slips) as errors.")
@@ -28,6 +29,8 @@ def fail_bad_input(err: ScenarioError) -> NoReturn:
 def check_plausible(loaded: LoadedScenario, strict: bool) -> bool:
     """Print the plausibility warnings of a scenario on stderr; with `strict` they are bad
     input (returns False, the caller exits 2). True when the scenario may run."""
+    from propdyn.scenarios.plausibility import plausibility_warnings
+
     warnings = plausibility_warnings(loaded.scenario)
     if not warnings:
         return True

@@ -816,15 +816,21 @@ def _dispersions_resolve(s: Scenario) -> list[tuple[Loc, str]]:
     return problems
 
 
-CONSTRAINED_FIELDS = {  # fields whose components cannot be drawn one by one, and why
+# Fields whose components cannot be drawn one by one, and why. A unit vector's component may be
+# dispersed: a small draw is a tilt within the unit-norm tolerance (UNIT_TOLERANCE), and a run
+# whose draw leaves the tolerance fails its validation naming the field.
+CONSTRAINED_FIELDS = {
     "dcm_TB": "a rotation matrix (its rows must stay orthonormal)",
-    "inertia_Bc_B": "a symmetric matrix (a row drawn alone breaks the symmetry)",
-    "damping": "a symmetric matrix (a row drawn alone breaks the symmetry)",
-    "exhaust_B": "a unit vector (a drawn vector is not of norm 1)",
-    "direction_N": "a unit vector (a drawn vector is not of norm 1)",
+    "inertia_Bc_B": "a symmetric matrix (a row or an off-diagonal element drawn alone breaks "
+                    "the symmetry; a diagonal element may be dispersed)",
+    "damping": "a symmetric matrix (a row or an off-diagonal element drawn alone breaks the "
+               "symmetry; a diagonal element may be dispersed)",
     "p1_B": "one axis of an orthonormal frame", "p2_B": "one axis of an orthonormal frame",
     "p3_B": "one axis of an orthonormal frame",
 }
+
+
+SYMMETRIC_FIELDS = ("inertia_Bc_B", "damping")  # a diagonal element may be drawn alone
 
 
 def _dispersion_problems(s: Scenario, dispersion: Any) -> list[tuple[Loc, str]]:
@@ -832,8 +838,14 @@ def _dispersion_problems(s: Scenario, dispersion: Any) -> list[tuple[Loc, str]]:
         value = field_value(s, dispersion.field)
     except (ValueError, LookupError) as exc:
         return [(("field",), f"{dispersion.field!r} is not a field of this scenario: {exc}")]
-    names = [step for step in parse_field_path(dispersion.field) if isinstance(step, str)]
-    if names and names[-1] in CONSTRAINED_FIELDS:
+    steps = parse_field_path(dispersion.field)
+    names = [step for step in steps if isinstance(step, str)]
+    indices = steps[len(steps) - next((k for k, step in enumerate(reversed(steps))
+                                       if isinstance(step, str)), len(steps)):]
+    diagonal = len(indices) == 2 and indices[0] == indices[1]  # keeps a matrix symmetric
+    if names and names[-1] in SYMMETRIC_FIELDS and diagonal:
+        pass
+    elif names and names[-1] in CONSTRAINED_FIELDS:
         return [(("field",), f"{dispersion.field!r} is part of {CONSTRAINED_FIELDS[names[-1]]}; "
                              "every drawn run would be invalid: disperse another field")]
     is_vector = isinstance(value, tuple) and len(value) == 3 and all(
