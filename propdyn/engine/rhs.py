@@ -163,6 +163,7 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
     P_mom = np.zeros(3)
     H_B = np.zeros(3)
     T_B = 0.0
+    mdot_r = np.zeros(3)  # sum over bodies of mdot_b r_b (for the outflow's Y, docs/results.md)
 
     # --- rigid hub: eqs. 44, 16 (constant mass and centre of mass)
     w0, w1, w2 = omega[0], omega[1], omega[2]
@@ -246,6 +247,7 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
                         I_B)
         m_sc += mr
         mdot_sc += mrdot
+        mdot_r += mrdot * r
         if want_out:
             v = cross(omega, r) + rp
             P_mom += mr * v
@@ -278,6 +280,7 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
         add_pendulum_mass_properties(y4, mk, L, d, frame, q, I_B)
         m_sc += mk
         mdot_sc += mkdot
+        mdot_r += mkdot * r_P[k]
         qp += mkdot * r_P[k] + mk * rp_P[k]
         if want_out:
             T_acc = np.zeros(1)
@@ -383,34 +386,43 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
         xdot[e + 6 + m.n_thr + j] = ce * mu[j] / m_sc
 
     if want_out:
-        _fill_outputs(x, m, mu, F_thr, tank_mdot, r_Fc, r_P, m_sc, mdot_sc, q, qp, I_B, P_mom,
-                      H_B, T_B, BN, omega, r_CN_N, out)
+        _fill_outputs(x, m, mu, F_thr, tank_mdot, r_Fc, r_P, m_sc, mdot_sc, mdot_r, q, qp, I_B,
+                      P_mom, H_B, T_B, BN, omega, r_CN_N, out)
 
 
 @njit(cache=True)
-def _fill_outputs(x, m, mu, F_thr, tank_mdot, r_Fc, r_P, m_sc, mdot_sc, q, qp, I_B, P_B, H_B,
-                  T_B, BN, omega, r_CN_N, out):
+def _fill_outputs(x, m, mu, F_thr, tank_mdot, r_Fc, r_P, m_sc, mdot_sc, mdot_r, q, qp, I_B, P_B,
+                  H_B, T_B, BN, omega, r_CN_N, out):
+    """The diagnostics (docs/results.md, `conserved/*` while mass flows). Body components;
+    c = r_CB, cdot = omega x c + c' (inertial rate of c); bodies b (hub, rigid fuel of each
+    tank, pendulums) with mass rates mdot_b at r_b.
+      X = p - m v_C = sum_j mu_j (r_Nj - c)            (outflow: bodies + internal flow lines)
+      Y = P_bodies - m v_C = -sum_b mdot_b (r_b - c)    (bodies only; X = Y = 0 without flow)
+      H_C = H_B - m c x cdot - c x X = H_N - r_C x p    (about C: no r_B, no v_B)
+      T_C = T_B - m |cdot|^2 / 2 - cdot . Y = sum_b 1/2 m_b |v_b - v_C|^2 + 1/2 w.I_b w >= 0
+    H_N itself (closed-system check) is formed exactly as before the fix."""
     c = q / m_sc
     X_B = np.zeros(3)
     for j in range(m.n_thr):
         if mu[j] != 0.0:
             X_B += mu[j] * (m.thr_r_NB_B[j] - c)
-    c = q / m_sc
+    Y_B = mdot_sc * c - mdot_r  # -sum_b mdot_b (r_b - c): exactly zero without flow
     cp = (qp - mdot_sc * c) / m_sc  # c' from (m c)' = m c' + mdot c (eq. 20)
     r_B_N = x[0:3]
     v_B_N = x[3:6]
     cdot = cross(omega, c) + cp  # inertial rate of c, body components
     v_CN_N = v_B_N + mtv(BN, cdot)
     I_C = I_B - m_sc * skew_sq_T(c, c)
-    # Momentum not carried by the centre of mass's motion: p - m v_C = sum_j mu_j (r_Nj - c),
-    # the outflow's (exactly zero without flow: formed directly, not as P_B - m c'). The quantities about C are formed from small terms directly: taking
+    # The quantities about C are formed from small body-frame terms directly: taking
     # H_N - m r_C x v_C or T - m v_C^2 / 2 in orbit would lose them to cancellation.
     X_N = mtv(BN, X_B)
-    H_rot_N = mtv(BN, H_B - m_sc * cross(c, cdot)) + cross(r_B_N, X_N)  # eqs. 71-72
-    T_rot = v_B_N @ X_N + T_B - 0.5 * m_sc * (cdot @ cdot)  # eqs. 69-70
+    H_Bc = H_B - m_sc * cross(c, cdot)
+    H_rot_N = mtv(BN, H_Bc - cross(c, X_B))  # about C (seed 002 eqs. 71-72, flow included)
+    T_rot = T_B - 0.5 * m_sc * (cdot @ cdot) - cdot @ Y_B  # about C (eqs. 69-70)
     T_orb = 0.5 * m_sc * (v_CN_N @ v_CN_N)
     U = m_sc * gravity_potential(m.gravity_model, m.mu, m.j2, m.r_eq, r_CN_N)
     H_orb = m_sc * cross(r_CN_N, v_CN_N)
+    H_N = H_orb + mtv(BN, H_Bc) + cross(r_B_N, X_N)  # = H_orb + H_rot_N + r_C x X_N
 
     out[0:12] = x[0:12]
     out[12:15] = r_CN_N
@@ -423,7 +435,7 @@ def _fill_outputs(x, m, mu, F_thr, tank_mdot, r_Fc, r_P, m_sc, mdot_sc, q, qp, I
     out[33:36] = H_orb  # orbital angular momentum about N
     out[36:39] = H_rot_N  # rotational angular momentum about C
     out[39:42] = m_sc * v_CN_N + X_N  # everything inside the spacecraft, flow included
-    out[42:45] = H_orb + H_rot_N  # about N
+    out[42:45] = H_N  # about N
     out[45:48] = x[m.i_exh:m.i_exh + 3]
     out[48:51] = x[m.i_exh + 3:m.i_exh + 6]
     out[51] = mdot_sc
