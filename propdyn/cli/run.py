@@ -152,6 +152,7 @@ def print_summary(out: Path, report_files: list[Path], elapsed: float) -> None:
              f"{attrs['rhs_evaluations']} rhs evaluations",
              f"wall time       {attrs['wall_seconds']:.3g} s simulating, {elapsed:.3g} s in all"]
     lines += _key_figure_lines(summary)
+    lines += _event_lines(attrs, summary)
     lines += [f"result          {out}"]
     if report_files:
         lines += [f"report          {report_files[-1].parent}/ ({len(report_files) - 1} figures "
@@ -174,6 +175,24 @@ def _key_figure_lines(summary: dict[str, float]) -> list[str]:
         lines.append("conservation    (worst relative change over the run)")
         width = max(len(key) for key in errors)
         lines += [f"  {key:<{width}}  {value:.3e}" for key, value in errors.items()]
+    return lines
+
+
+MAX_EVENT_LINES = 20
+
+
+def _event_lines(attrs: dict, summary: dict[str, float]) -> list[str]:
+    """The run's events (engine: `t=<s> s: <what>`, in time order) and the counted ones."""
+    events = attrs.get("events", [])
+    events = [events] if isinstance(events, str) else [str(e) for e in events]
+    counts = [f"{summary[key]:.0f} {label}" for key, label in (
+        ("pendulum_frame_switches", "pendulum frame switches"),
+        ("control_saturated_ticks", "saturated control ticks")) if key in summary]
+    head = f"events          {len(events)}, {attrs.get('segments', 0)} segments"
+    lines = [head + "".join(f", {c}" for c in counts)]
+    lines += [f"  {e}" for e in events[:MAX_EVENT_LINES]]
+    if len(events) > MAX_EVENT_LINES:
+        lines.append(f"  ... {len(events) - MAX_EVENT_LINES} more in the result's 'events'")
     return lines
 
 

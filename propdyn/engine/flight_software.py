@@ -24,15 +24,18 @@ A thruster that is both controlled and fired by a `[[burn]]` follows the burn wh
 (its ramp-down included): the controller's share for it is dropped, without re-planning the
 others, so the torque delivered then falls short of the command.
 
-**Prescribed pointing (no `[control]`).** A burn that names its pointing gets it ideally, as
-orbit tools assume: at the burn's start and then every `prescribed_period(duration)` (1 s, or
-less to reset at least 100 times per burn) until it ends, the attitude is *set* to the burn's
-reference frame and omega_BN to the reference's rate (sigma_BN = sigma_RN,
-omega_BN_B = [RN] omega_RN_N). In between, the body rotates freely from there, so the thrust
-direction error is second order in the reset period. Physics caveat: each reset is an ideal
-impulsive torque from outside; the attitude state jumps, so rotational energy and angular
-momentum (and the closed-system angular momentum) are not conserved across resets; masses,
-the translational state and the exhaust bookkeeping are untouched.
+**Prescribed pointing (no `[control]`).** A burn that names its pointing gets it exactly, as
+orbit tools assume: while the burn is on (its ramp-down included) the attitude is *slaved* to
+the burn's reference frame at every instant (rhs.slaved_dynamics, issue 13): sigma_BN,
+omega_BN and omegadot are those of R (omega_RN from B's true acceleration, omegadot along the
+path), the rotational state is not integrated, and it is set to R's at each segment end, so
+the body leaves the burn with R's attitude and rate. The torque an ideal attitude system
+must apply to the hub for it (a couple, body frame, from the rotational rows of the coupled
+system with omegadot given) is stored as `control/prescribed_torque_B` (zero outside the
+pointed burns). Physics caveat: that torque comes from outside; rotational energy and
+angular momentum (and the closed-system angular momentum) are not conserved while it acts;
+masses, the translational state and the exhaust bookkeeping are untouched. At the burn's
+start the attitude jumps to R (an ideal instantaneous slew).
 
 The burn frames: P has axis 1 along the requested direction (the inertial velocity of B,
 velocity_aligned, axis 3 on the orbit normal; or direction_N, fixed_direction). The body
@@ -58,17 +61,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from propdyn.engine.gnc.feedback import mrp_feedback, tracking_errors
+from propdyn.engine.gnc.feedback import limit_torque, mrp_feedback, tracking_errors
 from propdyn.engine.gnc.force_mapping import ThrusterForceMapping, uncontrollable_axes
 from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_to_dcm
 from propdyn.engine.gnc.references import (
     constant_spin, fixed_direction, hill_frame, inertial_hold, rotation_dcm, velocity_aligned,
 )
 from propdyn.engine.integrate import outputs
+from propdyn.engine.model import POINT_FIXED, POINT_FREE, POINT_VELOCITY
 from propdyn.scenarios.errors import Problem, ScenarioError
 
-PRESCRIBED_PERIOD = 1.0  # [s] attitude resets of prescribed pointing
-PRESCRIBED_MIN_RESETS = 100  # at least this many resets per pointed burn
 DETUMBLE_RATE = math.radians(0.1)  # [rad/s] |omega_BN| of a de-tumbled spacecraft
 
 CONTROL_SERIES = (  # (name, shape, units, description), in the order of `held_row`
@@ -184,10 +186,6 @@ def _check_torque_axes(r, g, names, source) -> None:
 
 # ------------------------------------------------------------------------- references
 
-def prescribed_period(duration: float) -> float:
-    return min(PRESCRIBED_PERIOD, duration / PRESCRIBED_MIN_RESETS)
-
-
 def pointing_reference(p: Pointing, r_N, v_N, a_N) -> tuple[np.ndarray, np.ndarray]:
     """(sigma_RN, omega_RN_N) of the body attitude that puts the thrust along P's axis 1."""
     if p.along_velocity:
@@ -265,18 +263,16 @@ class FlightSoftware:
         ramps = self.law.ramp_time if self.law is not None else np.zeros(0)
         self.held = _HeldThrottles(ramps)
         self.rate_watch = _RateWatch(DETUMBLE_RATE)
-        self.resets = 0
+        self.saturation = _SaturationLog()
+        self.point_starts = ({p.start for p in self.spec.pointings}
+                             if self.spec is not None and self.law is None else set())
 
     # -- schedule
     def _tick_times(self) -> np.ndarray:
-        if self.spec is None:
+        if self.law is None:  # prescribed pointing has no ticks: it is slaved (rhs.py)
             return np.zeros(0)
-        if self.law is not None:
-            n = int(math.ceil(self.duration / self.law.period))
-            ticks = np.arange(n) * self.law.period
-        else:
-            ticks = np.concatenate([_pointing_ticks(p, self.duration)
-                                    for p in self.spec.pointings])
+        n = int(math.ceil(self.duration / self.law.period))
+        ticks = np.arange(n) * self.law.period
         return np.unique(ticks[(ticks >= 0.0) & (ticks < self.duration)])
 
     def breakpoints(self) -> list[float]:
@@ -296,12 +292,15 @@ class FlightSoftware:
         return self.i_tick < len(self.ticks) and self.ticks[self.i_tick] <= t
 
     def tick_pending_at(self, t: float) -> bool:
-        return self.i_tick < len(self.ticks) and self.ticks[self.i_tick] == t
+        """A tick, or the start of a slaved pointing, at t: its sample shows the state after
+        it (HeldOutputWriter holds it back until the segment starting at t is known)."""
+        return ((self.i_tick < len(self.ticks) and self.ticks[self.i_tick] == t)
+                or t in self.point_starts)
 
     # -- one tick
     def tick(self, t: float, x: np.ndarray, acceleration) -> np.ndarray:
-        """Run the tick(s) due at t; `acceleration(x)` is B's inertial acceleration. Returns x,
-        changed only by a prescribed-attitude reset."""
+        """Run the [control] tick(s) due at t; `acceleration(x)` is B's inertial acceleration.
+        Returns x (unchanged)."""
         while self.tick_due(t):
             self.i_tick += 1
         pointing = self._active_pointing(t)
@@ -312,9 +311,7 @@ class FlightSoftware:
         elif self.law is not None:
             sigma_RN, omega_RN_N = law_reference(self.law, t, r_N, v_N, a_N)
         else:
-            return x  # prescribed pointing only: nothing to do outside pointed burns
-        if self.law is None:
-            return self._prescribe(x, sigma_RN, omega_RN_N)
+            return x
         self._control(t, x, sigma_RN, omega_RN_N)
         return x
 
@@ -324,22 +321,31 @@ class FlightSoftware:
                 return p
         return None
 
-    def _prescribe(self, x, sigma_RN, omega_RN_N) -> np.ndarray:
-        x = x.copy()
-        x[6:9] = sigma_RN
-        x[9:12] = mrp_to_dcm(sigma_RN) @ omega_RN_N  # B = R: [BN] = [RN]
-        self.resets += 1
-        return x
+    def pointing(self, t0: float, t1: float) -> tuple[int, np.ndarray]:
+        """(Segment.point_mode, point_R) of a segment (t0, t1): a pointed burn without
+        [control] slaves the attitude (burn windows are segment boundaries)."""
+        p = self._active_pointing(0.5 * (t0 + t1)) if self.law is None else None
+        if p is None:
+            return POINT_FREE, np.eye(3)
+        if p.along_velocity:
+            return POINT_VELOCITY, np.ascontiguousarray(p.RP)
+        return POINT_FIXED, np.ascontiguousarray(p.RP @ mrp_to_dcm(p.sigma_PN))
 
     def _control(self, t, x, sigma_RN, omega_RN_N) -> None:
         law = self.law
         self.sigma_BR, self.omega_BR_B = tracking_errors(x[6:9], x[9:12], sigma_RN, omega_RN_N)
-        u = mrp_feedback(self.sigma_BR, self.omega_BR_B, law.K, law.P, law.max_torque)
+        u_free = mrp_feedback(self.sigma_BR, self.omega_BR_B, law.K, law.P)
+        u = u_free if law.max_torque is None else limit_torque(u_free, law.max_torque)
         self.torque_B = u
+        limits = ["max_torque"] if np.any(u != u_free) else []
         if law.mapping is None:
             self.torque_mapped_B = u.copy()
+            self.saturation.tick(t, limits)
             return
-        F = law.mapping.thrust(u)
+        F = law.mapping.thrust_unlimited(u)
+        if law.mapping.saturate(F) < 1.0:
+            limits.append("thrust")
+        self.saturation.tick(t, limits)
         F[self._busy(t)] = 0.0
         self.torque_mapped_B = law.mapping.torque(F)
         self.held.retarget(t, np.clip(F / law.max_thrust, 0.0, 1.0))
@@ -382,24 +388,55 @@ class FlightSoftware:
         if self.law is not None:
             self.rate_watch.observe(times, np.linalg.norm(omega_BN_B, axis=-1))
 
+    def events(self) -> list[tuple[float, str]]:
+        """(time, text) of the controller's saturated spells."""
+        return self.saturation.events()
+
     def summary(self) -> dict[str, float]:
         out: dict[str, float] = {}
         if self.law is not None:
             out["control_ticks"] = float(self.i_tick)
+            out["control_saturated_ticks"] = float(self.saturation.ticks)
             out["final_angle_to_reference_deg"] = math.degrees(
                 4.0 * math.atan(float(np.linalg.norm(self.sigma_BR))))
             out["final_rate_to_reference_deg_s"] = math.degrees(float(np.linalg.norm(self.omega_BR_B)))
             if self.rate_watch.started_above:
                 out["detumble_time"] = self.rate_watch.crossing
-        elif self.spec is not None:
-            out["prescribed_attitude_resets"] = float(self.resets)
         return out
 
 
-def _pointing_ticks(p: Pointing, duration: float) -> np.ndarray:
-    h = prescribed_period(p.stop - p.start)
-    n = int(math.ceil((min(p.stop, duration) - p.start) / h))
-    return p.start + np.arange(n) * h
+class _SaturationLog:
+    """Spells of ticks whose command hit a limit (max_torque; a thrust at its maximum, the
+    mapping scaled down): one event per spell, from its first tick to the first tick free
+    of it, with the limits met and the number of ticks."""
+
+    def __init__(self):
+        self.ticks = 0
+        self.spells: list[tuple[float, float | None, int, set[str]]] = []
+        self.last_tick = 0.0
+
+    def tick(self, t: float, limits: list[str]) -> None:
+        open_ = bool(self.spells) and self.spells[-1][1] is None
+        if limits:
+            self.ticks += 1
+            if open_:
+                start, _, n, kinds = self.spells[-1]
+                self.spells[-1] = (start, None, n + 1, kinds | set(limits))
+            else:
+                self.spells.append((t, None, 1, set(limits)))
+        elif open_:
+            start, _, n, kinds = self.spells[-1]
+            self.spells[-1] = (start, t, n, kinds)
+        self.last_tick = t
+
+    def events(self) -> list[tuple[float, str]]:
+        out = []
+        for start, stop, n, kinds in self.spells:
+            until = (f"until t={stop:.9g} s" if stop is not None
+                     else f"still at the last tick, t={self.last_tick:.9g} s")
+            out.append((start, f"controller saturated ({', '.join(sorted(kinds))}), {n} "
+                               f"tick{'s' if n > 1 else ''}, {until}"))
+        return out
 
 
 class _RateWatch:
@@ -431,8 +468,8 @@ class HeldOutputWriter:
         self.writer, self.fsw, self.kernel, self.n_out = writer, fsw, kernel, n_out
         self.pending: float | None = None
 
-    def block(self, times: np.ndarray, rows: np.ndarray) -> None:
-        if len(times) and self.fsw.tick_pending_at(float(times[-1])):
+    def block(self, times: np.ndarray, rows: np.ndarray, hold: bool = True) -> None:
+        if hold and len(times) and self.fsw.tick_pending_at(float(times[-1])):
             self.pending = float(times[-1])
             times, rows = times[:-1], rows[:-1]
         if not len(times):
@@ -450,7 +487,8 @@ class HeldOutputWriter:
         """The sample held back at t, from the state and commands after the tick."""
         if self.pending is not None and self.pending == t:
             self.pending = None
-            self.sample(t, outputs(t, x, self.kernel, seg, self.n_out))
+            row = outputs(t, x, self.kernel, seg, self.n_out)
+            self.block(np.array([t]), row[None, :], hold=False)
 
     def __getattr__(self, name):
         return getattr(self.writer, name)

@@ -63,6 +63,15 @@ class BurnLedger:
         self.at_start: list[_Snapshot | None] = [None] * len(self.windows)
         self.at_stop: list[_Snapshot | None] = [None] * len(self.windows)
         self.final: np.ndarray | None = None
+        self.cut = [False] * len(self.windows)
+
+    def close(self, t: float, x: np.ndarray) -> None:
+        """At the end of the run: a burn still on is cut there; its figures cover what fired."""
+        for i in range(len(self.windows)):
+            if (self.at_start[i] is not None and self.at_stop[i] is None
+                    and self.windows[i][0] < t):
+                self.at_stop[i] = _Snapshot(self.model, x)
+                self.cut[i] = True
 
     def mark(self, t: float, x: np.ndarray) -> None:
         """Called at every segment start and at the end of the run."""
@@ -99,6 +108,8 @@ class BurnLedger:
                f"burn_{i}_tsiolkovsky_propellant": a.mass * -math.expm1(-dv / c)}
         if self.model.kernel.gravity_model != GRAVITY_NONE:
             out[f"burn_{i}_plane_change_deg"] = math.degrees(_angle(a.h_N, b.h_N))
+        if self.cut[i]:
+            out[f"burn_{i}_cut_at_end"] = 1.0
         return out
 
     def _thruster_groups(self) -> dict[str, float]:
@@ -113,7 +124,7 @@ class BurnLedger:
                 "propellant_used_other_thrusters": float(np.sum(expelled[~controlled]))}
 
     def _transfer_figures(self, orbit: "_OrbitEnds", burns: dict) -> dict[str, float]:
-        if len(self.windows) != 2 or "burn_1_delta_v" not in burns:
+        if len(self.windows) != 2 or "burn_1_delta_v" not in burns or any(self.cut):
             return {}
         if orbit.start.e >= CIRCULAR_START_E or orbit.end.e >= CIRCULAR_END_E:
             return {}

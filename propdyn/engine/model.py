@@ -67,6 +67,12 @@ class Segment(NamedTuple):
     pend_P_B: np.ndarray  # (n_pend, 3, 3) rows p1, p2, p3 of each pendulum frame in B
     torque_B: np.ndarray  # (3,) ideal control torque held over the segment
     force_B: np.ndarray  # (3,) ideal control force held over the segment
+    # prescribed pointing of a burn (no [control]): the attitude is slaved (rhs.dynamics)
+    point_mode: int = 0  # POINT_FREE, POINT_VELOCITY ([BN] = point_R [PN](r_B, v_B)), POINT_FIXED
+    point_R: np.ndarray = np.eye(3)  # (3, 3) [RP] along the velocity, [BN] itself when fixed
+
+
+POINT_FREE, POINT_VELOCITY, POINT_FIXED = 0, 1, 2
 
 
 @dataclass(frozen=True)

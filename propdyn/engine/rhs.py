@@ -26,8 +26,9 @@ from propdyn.engine.effectors.pendulums import (
     add_pendulum_terms, pendulum_accelerations, pendulum_kinematics,
 )
 from propdyn.engine.effectors.tank_models import fuel_properties
-from propdyn.engine.gnc.mrp import mrp_kinematics, mrp_to_dcm
-from propdyn.engine.model import MASS_MODEL_FULL
+from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_kinematics, mrp_to_dcm
+from propdyn.engine.gnc.references import velocity_frame
+from propdyn.engine.model import MASS_MODEL_FULL, POINT_FIXED, POINT_FREE
 from propdyn.engine.vec import (
     add3, add_skew, congruence_into, cross, mtv, mv, skew_sq_T, solve_dense, tcross, tmtv, tmv,
 )
@@ -39,8 +40,12 @@ OUT_PER_THR = 4
 OUT_PER_PEND = 7
 
 
+OUT_TAIL = 3  # after the per-effector blocks: the torque of slaved pointing (series.py)
+
+
 def output_size(n_tank: int, n_thr: int, n_pend: int) -> int:
-    return OUT_HUB + OUT_PER_TANK * n_tank + OUT_PER_THR * n_thr + OUT_PER_PEND * n_pend
+    return (OUT_HUB + OUT_PER_TANK * n_tank + OUT_PER_THR * n_thr + OUT_PER_PEND * n_pend
+            + OUT_TAIL)
 
 
 @njit(cache=True)
@@ -141,7 +146,22 @@ def _add_tank_terms(mr, mrdot, mrddot, r, rp, rpp, I_Fc, Ip_Fc, omega, full, M, 
 
 @njit(cache=True)
 def dynamics(t, x, m, seg, xdot, out, want_out):
-    """xdot = f(t, x); when `want_out`, also fill the diagnostics vector `out`."""
+    """xdot = f(t, x); when `want_out`, also fill the diagnostics vector `out`.
+    In a burn with prescribed pointing (seg.point_mode) the attitude is slaved to the
+    burn's reference (`slaved_dynamics`); otherwise every state is integrated."""
+    aux = np.zeros(AUX_SIZE)
+    if seg.point_mode == POINT_FREE:
+        _dynamics(t, x, m, seg, xdot, out, want_out, False, np.zeros(3), aux)
+    else:
+        slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux)
+
+
+@njit(cache=True)
+def _dynamics(t, x, m, seg, xdot, out, want_out, prescribed, omegadot_in, aux):
+    """The coupled dynamics. With `prescribed`, omegadot is `omegadot_in` (the attitude is
+    slaved): rows 1-3 give a_B for it, rows 4-6 the torque an ideal attitude system must
+    apply to the hub, tau = [C] a_B + [D] omegadot - f_rot, stored in aux[8:11]. aux also
+    gets m_sc, mdot_sc, the total thrust F_B and its body rate, r_CN_N (slaved_dynamics)."""
     full = m.mass_model == MASS_MODEL_FULL
     omega = x[9:12]
     BN = mrp_to_dcm(x[6:9])
@@ -336,13 +356,34 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
     add3(f, 3, 1.0, seg.torque_B[0], seg.torque_B[1], seg.torque_B[2])
 
     # --- solve the coupled system for the non-gravitational acceleration of B and omegadot
-    sol = solve_dense(M, f)
+    if prescribed:
+        rhs_t = np.empty(3)
+        for a in range(3):
+            rhs_t[a] = f[a] - (M[a, 3] * omegadot_in[0] + M[a, 4] * omegadot_in[1]
+                               + M[a, 5] * omegadot_in[2])
+        sol = np.empty(6)
+        sol[0:3] = solve_dense(M[0:3, 0:3].copy(), rhs_t)
+        sol[3:6] = omegadot_in
+        for a in range(3):
+            aux[8 + a] = -f[3 + a]
+            for b in range(3):
+                aux[8 + a] += M[3 + a, b] * sol[b] + M[3 + a, 3 + b] * sol[3 + b]
+    else:
+        sol = solve_dense(M, f)
     a_B = sol[0:3]
     omegadot = sol[3:6]
+    aux[0], aux[1] = m_sc, mdot_sc
+    for j in range(m.n_thr):
+        if mu[j] != 0.0 or mudot[j] != 0.0:
+            s_Fdot = -m.thr_exhaust_speed[j] * mudot[j]
+            for a in range(3):
+                aux[2 + a] += F_thr[j, a]
+                aux[5 + a] += s_Fdot * m.thr_exhaust_B[j, a]
 
     c0, c1, c2 = tmtv(BN, q[0] / m_sc, q[1] / m_sc, q[2] / m_sc)
     r_CN_N = np.empty(3)
     r_CN_N[0], r_CN_N[1], r_CN_N[2] = x[0] + c0, x[1] + c1, x[2] + c2
+    aux[11:14] = r_CN_N
     g_N = gravity_acceleration(m.gravity_model, m.mu, m.j2, m.r_eq, r_CN_N)
 
     a0, a1, a2 = tmtv(BN, sol[0], sol[1], sol[2])
@@ -388,6 +429,84 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
     if want_out:
         _fill_outputs(x, m, mu, F_thr, tank_mdot, r_Fc, r_P, m_sc, mdot_sc, mdot_r, q, qp, I_B,
                       P_mom, H_B, T_B, BN, omega, r_CN_N, out)
+        out[out.shape[0] - 3:] = aux[8:11]  # the slaving torque (zero unless prescribed)
+
+
+AUX_SIZE = 20  # m, mdot, F_B, Fdot_B, torque, r_CN_N, then the slaved sigma_BN, omega_BN_B
+SLAVE_DT = 1e-2  # [s] central difference of the reference rate along the path (O(dt^2))
+
+
+@njit(cache=True)
+def slaved_attitude(t, x, m, seg, a_N):
+    """[BN] and omega_BN_N of the burn's reference frame at state x (B's r, v; a_N: B's
+    inertial acceleration). Fixed direction: [BN] = seg.point_R, omega = 0. Along the
+    velocity: [BN] = [RP][PN], P = (v, h x v, h)/norms of B, omega = omega_PN
+    (references.velocity_aligned, exact for any trajectory given the true a_N)."""
+    if seg.point_mode == POINT_FIXED:
+        return seg.point_R.copy(), np.zeros(3)
+    PN, w_N = velocity_frame(x[0:3], x[3:6], a_N)
+    return seg.point_R @ PN, w_N
+
+
+@njit(cache=True)
+def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
+    """Prescribed pointing (issue 13): while the burn is on, sigma_BN, omega_BN and
+    omegadot are those of the reference frame at every instant; the rotational state is
+    not integrated (xdot[6:12] = 0; the caller sets it to the reference at the segment's
+    end). Along the velocity, omega needs B's acceleration a_N, which depends (weakly:
+    jet Coriolis, omega x (omega x c)) on omega: one pass with a_N = gravity at B, whose
+    error in omega is of the non-thrust part of a_N only (thrust along e1 turns no axis),
+    then the final pass with the a_N it gives (the fixed point's contraction is ~1e-6).
+    omegadot_N: central difference of omega_PN(r, v, a) along r' = v, v' = a, a' = j over
+    +-SLAVE_DT, with the jerk j = G(r_C) v + d/dt(F_N / m) (gravity gradient along v, the
+    thrust's rate and turning; the rates of the small non-thrust accelerations left out)."""
+    y = x.copy()
+    if seg.point_mode == POINT_FIXED:
+        y[6:9] = dcm_to_mrp(seg.point_R)
+        y[9:12] = 0.0
+        _dynamics(t, y, m, seg, xdot, out, want_out, True, np.zeros(3), aux)
+    else:
+        r, v = x[0:3], x[3:6]
+        g_B = gravity_acceleration(m.gravity_model, m.mu, m.j2, m.r_eq, r)
+        BN, w_N = slaved_attitude(t, x, m, seg, g_B)
+        y[6:9] = dcm_to_mrp(BN)
+        y[9:12] = mv(BN, w_N)
+        _dynamics(t, y, m, seg, xdot, out, False, True, np.zeros(3), aux)
+        a_N = xdot[3:6].copy()
+        BN, w_N = slaved_attitude(t, x, m, seg, a_N)
+        w_B = mv(BN, w_N)
+        # jerk: gravity gradient at C along v, and d/dt of the thrust acceleration F_N / m
+        r_C = aux[11:14].copy()
+        h = SLAVE_DT
+        g_p = gravity_acceleration(m.gravity_model, m.mu, m.j2, m.r_eq, r_C + h * v)
+        g_m = gravity_acceleration(m.gravity_model, m.mu, m.j2, m.r_eq, r_C - h * v)
+        m_sc, mdot_sc = aux[0], aux[1]
+        F_B, Fdot_B = aux[2:5].copy(), aux[5:8].copy()
+        a_ng_B = mv(BN, a_N - gravity_acceleration(m.gravity_model, m.mu, m.j2, m.r_eq, r_C))
+        jd_B = Fdot_B / m_sc - F_B * (mdot_sc / (m_sc * m_sc)) + cross(w_B, a_ng_B)
+        j_N = (g_p - g_m) / (2.0 * h) + mtv(BN, jd_B)
+        _, w_p = slaved_attitude(t, np.concatenate((r + h * v, v + h * a_N)), m, seg,
+                                 a_N + h * j_N)
+        _, w_m = slaved_attitude(t, np.concatenate((r - h * v, v - h * a_N)), m, seg,
+                                 a_N - h * j_N)
+        y[6:9] = dcm_to_mrp(BN)
+        y[9:12] = w_B
+        aux[:] = 0.0
+        _dynamics(t, y, m, seg, xdot, out, want_out, True, mv(BN, (w_p - w_m) / (2.0 * h)),
+                  aux)
+    for a in range(6, 12):
+        xdot[a] = 0.0
+        aux[14 + a - 6] = y[a]
+
+
+@njit(cache=True)
+def slaved_state(t, x, m, seg):
+    """x with its rotational state set to the slaved one (at a segment's end)."""
+    aux = np.zeros(AUX_SIZE)
+    slaved_dynamics(t, x, m, seg, np.empty_like(x), np.empty(0), False, aux)
+    y = x.copy()
+    y[6:12] = aux[14:20]
+    return y
 
 
 @njit(cache=True)

@@ -12,7 +12,12 @@ import numpy as np
 from propdyn.engine.flight_software import CONTROL_SERIES
 from propdyn.engine.model import GRAVITY_NONE, GRAVITY_POINT
 from propdyn.engine.output import SeriesSpec, Sink
-from propdyn.engine.rhs import OUT_HUB, OUT_PER_PEND, OUT_PER_TANK, OUT_PER_THR
+from propdyn.engine.rhs import OUT_HUB, OUT_PER_PEND, OUT_PER_TANK, OUT_PER_THR, OUT_TAIL
+
+PRESCRIBED_TORQUE = (
+    "control/prescribed_torque_B", (3,), "N m",
+    "torque (a couple on the hub) an ideal attitude system must deliver for the prescribed "
+    "pointing of the burns (zero outside them), body frame")
 
 _HUB = [  # (name, shape, units, description) in the kernel's order
     ("hub/r_BN_N", (3,), "m", "position of body origin B from N, inertial frame"),
@@ -81,6 +86,10 @@ def _slices(model) -> list[tuple[str, SeriesSpec, slice]]:
                 o += _size(shape)
             assert o - start == per
     spec = getattr(model, "flight_software", None)
+    if spec is not None and spec.law is None:  # prescribed pointing: the slaving torque
+        name, shape, units, desc = PRESCRIBED_TORQUE
+        entries.append((name, SeriesSpec(shape, units, desc), slice(o, o + OUT_TAIL)))
+    o += OUT_TAIL
     if spec is not None and spec.law is not None:  # held flight-software values, appended
         for name, shape, units, desc in CONTROL_SERIES:
             entries.append((name, SeriesSpec(shape, units, desc), slice(o, o + _size(shape))))

@@ -24,9 +24,9 @@ from propdyn.engine.compiled_stepping import (
 from propdyn.engine.flight_software import FlightSoftware, HeldOutputWriter
 from propdyn.engine.integrate import Counters, advance_adaptive, outputs, rhs, shadow_if_long
 from propdyn.engine.manoeuvres import BurnLedger
-from propdyn.engine.model import Segment
+from propdyn.engine.model import POINT_FREE, Segment
 from propdyn.engine.output import MemorySink, Result, RunStats, Sink
-from propdyn.engine.rhs import output_size
+from propdyn.engine.rhs import output_size, slaved_state
 from propdyn.engine.schedule import breakpoints, first_empty_time, mixing_at, throttles
 from propdyn.engine.series import SeriesWriter, conserved_quantities, series_layout
 
@@ -46,7 +46,9 @@ class _Run:
         self.pend_P_B = model.pend_P0_B.copy()
         self.counters = Counters()
         self.frame_switches = 0
-        self.events: list[str] = []
+        self.log: list[tuple[float, str]] = []  # (time, text) of the events told (events())
+        self.scheduled = scheduled_events(model)  # burn start/stop, valve switches: (t, text)
+        self.segments = 0
         self.samples = np.append(np.arange(0.0, model.duration, model.output_interval),
                                  model.duration)
         self.samples = np.unique(self.samples)
@@ -71,8 +73,19 @@ class _Run:
         a_ctrl, b_ctrl = self.fsw.throttles(t0, t1)  # held ACS commands (burns win)
         A = mixing_at(m.A0, m.valves, t0)
         A[self.empty, :] = 0.0
+        mode, R = self.fsw.pointing(t0, t1)  # prescribed pointing: slaved attitude
         return Segment(t0, a + a_ctrl, b + b_ctrl, A, self.pend_P_B.copy(),
-                       self.fsw.ideal_torque_B(), np.zeros(3))
+                       self.fsw.ideal_torque_B(), np.zeros(3), mode, R)
+
+    def reached(self, t: float) -> None:
+        """The scheduled events at or before t have happened."""
+        while self.scheduled and self.scheduled[0][0] <= t:
+            self.log.append(self.scheduled.pop(0))
+
+    def events(self) -> list[str]:
+        """Every event, in time order: `t=<s> s: <what>` (docs/results.md)."""
+        log = sorted(self.log + self.fsw.events(), key=lambda e: e[0])
+        return [f"t={t:.9g} s: {text}" for t, text in log]
 
     def switch_pendulum_frames(self, x: np.ndarray) -> None:
         """Seed 002 eqs. 73-74: past |theta| = pi/4, re-base the pendulum frame on the rod;
@@ -139,7 +152,7 @@ def _summary(run: _Run, writer: SeriesWriter) -> dict[str, float]:
 def _stats(run: _Run, wall0: float) -> RunStats:
     c = run.counters
     return RunStats(c.rhs_evaluations, c.steps, c.rejected_steps,
-                    wallclock.perf_counter() - wall0, len(run.events), list(run.events))
+                    wallclock.perf_counter() - wall0, run.segments, run.events())
 
 
 def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
@@ -163,13 +176,42 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
             t, x = _advance(run, seg, t, x, t_stop, writer)
             shadow_if_long(x)  # changes of coordinates, not of physics (eqs. 66; 73-74)
             run.switch_pendulum_frames(x)
+            run.reached(t)
             if tank >= 0 and t >= t_stop:
                 x[k.i_tank + tank] = 0.0  # exactly empty: its thrusters lose that feed
                 run.empty[tank] = True
-                run.events.append(f"t={t:.9g} s: tank '{model.tank_names[tank]}' empty")
+                run.log.append((t, f"tank '{model.tank_names[tank]}' empty"))
             if progress is not None:
                 progress(t, model.duration)
     run.ledger.mark(t, x)
+    run.ledger.close(t, x)  # burns still on at the end of the run are cut there
+    run.reached(t)
+
+
+def scheduled_events(model: CompiledModel) -> list[tuple[float, str]]:
+    """Burn starts and stops (per thruster; a ramping thruster stops when its ramp-down
+    ends), burns cut at the end of the run or never started, and valve switches."""
+    events = []
+    end = model.duration
+    for i, b in enumerate(model.burns):
+        who = f"burn {i} (thruster '{model.thruster_names[b.thruster]}')"
+        stop = b.start + b.duration + float(model.ramp_times[b.thruster])
+        if b.start >= end:
+            events.append((end, f"{who} not fired: it starts at {b.start:.9g} s, after the "
+                                f"end of the run"))
+            continue
+        events.append((b.start, f"{who} start, throttle {b.throttle:g}"))
+        if stop <= end:
+            events.append((stop, f"{who} stop"))
+        else:
+            events.append((end, f"{who} cut at the end of the run: {end - b.start:.9g} s of "
+                                f"{b.duration:.9g} s fired"))
+    for v in model.valves:
+        feed = ", ".join(f"{model.tank_names[i]} {share:g}" for i, share in enumerate(v.column)
+                         if share != 0.0)
+        events.append((v.time, f"valve switch: thruster '{model.thruster_names[v.thruster]}' "
+                               f"fed by {feed or 'no tank'}"))
+    return sorted(events, key=lambda e: e[0])
 
 
 def _advance(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
@@ -177,6 +219,7 @@ def _advance(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
     model = run.model
     if t1 <= t0:
         return t0, x
+    run.segments += 1
     if model.settings.method == "dop853":
         t, x = _advance_compiled(run, seg, t0, x, t1, writer, adaptive=True)
     elif model.settings.method == "rk4":
@@ -184,6 +227,8 @@ def _advance(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
     else:
         t, x = _advance_scipy(run, seg, t0, x, t1, writer)
     run.pend_P_B[:] = seg.pend_P_B  # frame switches made inside the compiled loop
+    if seg.point_mode != POINT_FREE:  # slaved attitude: the state leaves with the reference's
+        x = slaved_state(t, x, model.kernel, seg)
     return t, x
 
 

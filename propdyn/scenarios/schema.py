@@ -674,10 +674,8 @@ def _burns_fit(s: Scenario) -> list[tuple[Loc, str]]:
         if burn.thruster not in thrusters:
             problems.append((("burn", index, "thruster"),
                              _unknown("thruster", burn.thruster, set(thrusters))))
-        if burn.end > s.simulation.duration * (1 + TIME_TOLERANCE):
-            problems.append((("burn", index, "duration"),
-                             f"the burn ends at {burn.end:g} s, after the end of the simulation "
-                             f"({s.simulation.duration:g} s)"))
+        # a burn may outlast the run (issue 13): the engine cuts it at simulation.duration
+        # (or never starts it) and says so in the run's events
     return problems + _overlapping_burns(s, thrusters)
 
 

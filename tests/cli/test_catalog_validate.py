@@ -107,7 +107,6 @@ INVALID = [
     ("bad-A-column", edited(lambda d: d["thruster"][0].update(feed={"main": 0.7, "aux": 0.2})),
      "thruster[0].feed"),
     ("duplicate-names", edited(lambda d: d["tank"][1].update(name="main")), "tank[1].name"),
-    ("burn-after-end", edited(lambda d: d["burn"][1].update(start=58.0)), "burn[1].duration"),
     ("overlapping-burns", edited(lambda d: d["burn"][1].update(start=12.0)), "burn[1].start"),
     ("pendulum-frame", edited(lambda d: d["pendulum"][0].update(p2_B=[S2, 0.0, S2])),
      "pendulum[0].p2_B"),

@@ -259,7 +259,6 @@ def test_burn_along_fixed_direction(with_control):
         assert np.max(angle[r.time[during] > 80.0]) < 1e-3
     else:  # prescribed: set at each reset, and no torque acts in between
         assert np.max(angle) < 1e-9
-        assert r.summary["prescribed_attitude_resets"] == 100
         assert "control/torque_B" not in r
 
 

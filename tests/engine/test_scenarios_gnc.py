@@ -124,4 +124,3 @@ def test_leo_to_geo_with_prescribed_attitude_matches_the_design():
     assert s["final_a"] == pytest.approx(d.final_a, abs=2e3)
     assert s["final_e"] == pytest.approx(d.final_e, abs=1e-4)
     assert s["final_mass"] == pytest.approx(d.final_mass, rel=1e-6)
-    assert s["prescribed_attitude_resets"] > 500

@@ -269,7 +269,6 @@ INVALID = [
     # burns
     ("burn of unknown thruster", _set("burn[0].thruster", "nope"), "burn[0].thruster",
      "no thruster named"),
-    ("burn after the end", _set("burn[2].start", 99.5), "burn[2].duration", "after the end"),
     ("negative start", _set("burn[0].start", -1.0), "burn[0].start", "at least 0"),
     ("overlapping burns", _set("burn[1].start", 29.0), "burn[1].start", "overlaps burn[0]"),
     ("zero throttle", _set("burn[0].throttle", 0.0), "burn[0].throttle", "greater than 0"),

@@ -8,12 +8,13 @@ components (eq. 65); the caller rotates it with its own [BN]
 The orbit-following frames take the inertial position, velocity and acceleration of the point
 they follow; their angular velocity is exact for any trajectory when the true inertial
 acceleration is given (gravity plus whatever else acts), see each function.
-Plain numpy, run at the flight-software rate.
+Plain numpy, run at the flight-software rate (`velocity_frame` is compiled).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_short, mrp_to_dcm, tilde
 
@@ -86,13 +87,25 @@ def velocity_aligned(r_N, v_N, a_N):
     the radius at periapsis and faster at apoapsis, so `a_N` is required.
     """
     r_N, v_N, a_N = (np.asarray(x, dtype=float) for x in (r_N, v_N, a_N))
-    h, hn = _orbit_normal(r_N, v_N)
-    vn = np.linalg.norm(v_N)
+    _orbit_normal(r_N, v_N)  # a clear error for a degenerate orbit
+    RN, omega = velocity_frame(r_N, v_N, a_N)
+    return dcm_to_mrp(RN), omega
+
+
+@njit(cache=True)
+def velocity_frame(r_N, v_N, a_N):
+    """([RN], omega_RN_N) of `velocity_aligned` (compiled: the slaved attitude of a burn
+    pointed along the velocity evaluates it inside the right-hand side)."""
+    h = np.cross(r_N, v_N)
+    hn = np.sqrt(h @ h)
+    vn = np.sqrt(v_N @ v_N)
     e1, e3 = v_N / vn, h / hn
     e2 = np.cross(e3, e1)
-    omega = (-np.dot(np.cross(r_N, a_N), e2) / hn * e1
-             - np.dot(a_N, e3) / vn * e2 + np.dot(a_N, e2) / vn * e3)
-    return dcm_to_mrp(_dcm_from_axes(e1, e3)), omega
+    omega = (-(np.cross(r_N, a_N) @ e2) / hn * e1 - (a_N @ e3) / vn * e2
+             + (a_N @ e2) / vn * e3)
+    RN = np.empty((3, 3))
+    RN[0], RN[1], RN[2] = e1, e2, e3
+    return RN, omega
 
 
 def hill_frame(r_N, v_N, a_N=None):
