@@ -149,11 +149,10 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
     """xdot = f(t, x); when `want_out`, also fill the diagnostics vector `out`.
     In a burn with prescribed pointing (seg.point_mode) the attitude is slaved to the
     burn's reference (`slaved_dynamics`); otherwise every state is integrated."""
-    aux = np.zeros(AUX_SIZE)
-    if seg.point_mode == POINT_FREE:
-        _dynamics(t, x, m, seg, xdot, out, want_out, False, np.zeros(3), aux)
+    if seg.point_mode == POINT_FREE:  # (aux and omegadot_in unused: empty)
+        _dynamics(t, x, m, seg, xdot, out, want_out, False, np.empty(0), np.empty(0))
     else:
-        slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux)
+        slaved_dynamics(t, x, m, seg, xdot, out, want_out, np.zeros(AUX_SIZE))
 
 
 @njit(cache=True)
@@ -372,18 +371,20 @@ def _dynamics(t, x, m, seg, xdot, out, want_out, prescribed, omegadot_in, aux):
         sol = solve_dense(M, f)
     a_B = sol[0:3]
     omegadot = sol[3:6]
-    aux[0], aux[1] = m_sc, mdot_sc
-    for j in range(m.n_thr):
-        if mu[j] != 0.0 or mudot[j] != 0.0:
-            s_Fdot = -m.thr_exhaust_speed[j] * mudot[j]
-            for a in range(3):
-                aux[2 + a] += F_thr[j, a]
-                aux[5 + a] += s_Fdot * m.thr_exhaust_B[j, a]
+    if prescribed:  # what slaved_dynamics needs for the jerk
+        aux[0], aux[1] = m_sc, mdot_sc
+        for j in range(m.n_thr):
+            if mu[j] != 0.0 or mudot[j] != 0.0:
+                s_Fdot = -m.thr_exhaust_speed[j] * mudot[j]
+                for a in range(3):
+                    aux[2 + a] += F_thr[j, a]
+                    aux[5 + a] += s_Fdot * m.thr_exhaust_B[j, a]
 
     c0, c1, c2 = tmtv(BN, q[0] / m_sc, q[1] / m_sc, q[2] / m_sc)
     r_CN_N = np.empty(3)
     r_CN_N[0], r_CN_N[1], r_CN_N[2] = x[0] + c0, x[1] + c1, x[2] + c2
-    aux[11:14] = r_CN_N
+    if prescribed:
+        aux[11:14] = r_CN_N
     g_N = gravity_acceleration(m.gravity_model, m.mu, m.j2, m.r_eq, r_CN_N)
 
     a0, a1, a2 = tmtv(BN, sol[0], sol[1], sol[2])
@@ -429,7 +430,9 @@ def _dynamics(t, x, m, seg, xdot, out, want_out, prescribed, omegadot_in, aux):
     if want_out:
         _fill_outputs(x, m, mu, F_thr, tank_mdot, r_Fc, r_P, m_sc, mdot_sc, mdot_r, q, qp, I_B,
                       P_mom, H_B, T_B, BN, omega, r_CN_N, out)
-        out[out.shape[0] - 3:] = aux[8:11]  # the slaving torque (zero unless prescribed)
+        n_o = out.shape[0]
+        for a in range(3):  # the slaving torque (zero unless prescribed)
+            out[n_o - 3 + a] = aux[8 + a] if prescribed else 0.0
 
 
 AUX_SIZE = 20  # m, mdot, F_B, Fdot_B, torque, r_CN_N, then the slaved sigma_BN, omega_BN_B
