@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 
 COUNT = "count"
-COUNT_KEYS = ("tanks_empty", "control_ticks", "prescribed_attitude_resets")
+COUNT_KEYS = ("tanks_empty", "control_ticks", "pendulum_frame_switches", "control_saturated_ticks")
 
 # (pattern, unit): the first that matches the key wins; order matters.
 _RULES = (
