@@ -124,6 +124,7 @@ def _runs_of(on: np.ndarray) -> list[tuple[int, int]]:
 
 
 EVENT_TEXT = re.compile(r"^\s*t\s*=\s*([-+0-9.eE]+)\s*s\s*:\s*(.*)$")
+SHADED_EVENT = re.compile(r"^burn \d+ .*\b(start|stop)\b")  # burns are shaded, not lined
 
 
 def run_events(result: Result) -> list[tuple[float, str]]:
@@ -132,7 +133,7 @@ def run_events(result: Result) -> list[tuple[float, str]]:
     recorded = []
     for text in getattr(getattr(result, "stats", None), "events", []) or []:
         match = EVENT_TEXT.match(str(text))
-        if match:
+        if match and not SHADED_EVENT.match(match.group(2)):
             recorded.append((float(match.group(1)), match.group(2).strip()))
     if recorded:
         return sorted(recorded)
