@@ -336,6 +336,13 @@ def _log_axis(axes) -> None:
     axes.grid(True, which="major", alpha=0.3)
 
 
+def fixed_title(axes, text: str, **kwargs) -> None:
+    """A title at the top of the axes (y given): matplotlib then skips placing it above the
+    axis' decorations, which lays out every tick label of the axes once more per draw. Only
+    for axes with no offset text and no tick labels on top (log axes, thruster rows)."""
+    axes.set_title(text, y=1.0, **kwargs)
+
+
 def _spans_decades(values: np.ndarray, decades: float = 2.0) -> bool:
     positive = np.abs(values[np.isfinite(values)])
     positive = positive[positive > 0]
@@ -741,7 +748,7 @@ def _firing_rows(page: Page, axes, run: Run, names: list[str]) -> None:
     if np.isfinite(first):
         pad = 0.02 * max(last - first, step.max(initial=0))
         axes.set_xlim(first - pad, last + pad)
-    axes.set_title(f"{run.label}: firing intervals (thrust > {ON_FRACTION:g} of each "
+    fixed_title(axes, f"{run.label}: firing intervals (thrust > {ON_FRACTION:g} of each "
                    f"thruster's peak) and total on-time" if page.overlay else
                    "firing intervals and total on-time, over the span where they fire",
                    fontsize=9, loc="left")
@@ -860,7 +867,7 @@ def _error_panel(page: Page, axes, k: int, relative: np.ndarray, ylabel: str,
                  title: str) -> None:
     page.line(axes, k, relative, log=True, floor=RELATIVE_FLOOR)
     _log_axis(axes)
-    axes.set_title(title, fontsize=10)
+    fixed_title(axes, title, fontsize=10)
     axes.set_ylabel(ylabel)
 
 
