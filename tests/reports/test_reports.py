@@ -257,3 +257,25 @@ def test_empty_run_gives_a_summary_page_only(tmp_path):
     sink.fail("failed at t=0", RunStats(), {})
     written = write_report(sink.result, tmp_path, title="empty")
     assert written == [tmp_path / PDF_NAME] and pdf_pages(written[0]) == 1
+
+
+@pytest.mark.parametrize("name", ["conservation", "momentum"])
+def test_fixed_height_titles_sit_above_their_axes_and_clear_of_them(name):
+    """Titles placed at a fixed height (no per-draw layout) still clear the axes they name:
+    drawn above the axes box, below the figure's top, none overlapping another axes."""
+    figure = figures.FIGURES[name](synthetic_result())
+    figure.canvas.draw()
+    renderer = figure.canvas.get_renderer()
+    titled = [axes for axes in figure.axes if axes.get_visible() and axes.get_title(loc="left")
+              + axes.get_title() + axes.get_title(loc="right")]
+    assert titled
+    for axes in titled:
+        box = axes.get_window_extent(renderer)
+        for title in (axes.title, axes._left_title, axes._right_title):
+            if not title.get_text():
+                continue
+            extent = title.get_window_extent(renderer)
+            assert extent.y0 >= box.y1 - 0.5 and extent.y1 <= figure.bbox.y1
+            for other in figure.axes:
+                if other is not axes and other.get_visible():
+                    assert not extent.overlaps(other.get_window_extent(renderer))
