@@ -162,7 +162,23 @@ def warm_kernels() -> int:
     for name, overrides in cases:
         loaded = load_scenario(name, overrides)
         simulate(compile_model(loaded.scenario, source=loaded.source))
+        if loaded.scenario.control is not None and any(
+                burn.attitude is not None or burn.direction_N is not None
+                for burn in loaded.scenario.burn):
+            _warm_prescribed_pointing(loaded)
     return len(cases)
+
+
+def _warm_prescribed_pointing(loaded) -> None:
+    """The same case without [control]: its pointed burns slave the attitude to the reference
+    (prescribed pointing), which reaches the kernels a controlled run never calls."""
+    from propdyn.engine.simulate import compile_model, simulate
+    from propdyn.scenarios.load import scenario_from_data
+
+    data = loaded.data
+    data.pop("control", None)
+    scenario = scenario_from_data(data, f"{loaded.source} (without [control])")
+    simulate(compile_model(scenario, source=loaded.source))
 
 
 def dask_setup(worker=None) -> None:
