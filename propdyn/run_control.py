@@ -60,14 +60,20 @@ def exit_code_of(signum: int) -> int:
     return 128 + int(signum)
 
 
+def signal_reason(signum: int) -> str:
+    """Why a run that a signal stopped failed, as its result's message says it."""
+    if signum == signal.SIGINT:
+        return "interrupted by SIGINT (Ctrl-C)"
+    return f"terminated by {SIGNAL_NAMES.get(signum, f'signal {signum}')}"
+
+
 def _on_signal(signum: int, frame: object) -> None:
     """Only records the request (a Python exception raised while compiled code runs can crash
     the process); a run that has not stopped after HARD_EXIT_AFTER signals is abandoned."""
     global _signals_seen
     _signals_seen += 1
     name = SIGNAL_NAMES.get(signum, f"signal {signum}")
-    reason = "interrupted (SIGINT)" if signum == signal.SIGINT else f"terminated ({name})"
-    request_stop(reason, exit_code_of(signum))
+    request_stop(signal_reason(signum), exit_code_of(signum))
     if _signals_seen >= HARD_EXIT_AFTER:
         os.write(2, f"propdyn: {name} {_signals_seen} times and the run has not stopped; "
                     "exiting without a result\n".encode())
@@ -106,3 +112,32 @@ class OneShotCheck:
         if not self.raised and _request is not None:
             self.raised = True
             raise _request
+
+
+# -- failure messages ----------------------------------------------------------------------------
+_KIND_WORDS = (  # the first that matches; the exception's own text follows
+    (RecursionError, "too deeply nested to handle"),
+    (ZeroDivisionError, "a division by zero"),
+    (OverflowError, "a number beyond the range of a double"),
+    (FloatingPointError, "a non-finite number"),
+    (MemoryError, "out of memory"),
+    (NotImplementedError, "not supported by this version of propdyn"),
+)
+_OWN_SENTENCES = (ValueError, RuntimeError, ArithmeticError)  # the engine words these itself
+INTERNAL_ERROR = "an internal error of propdyn (please report it with the output of --debug)"
+
+
+def failure_sentence(exc: BaseException) -> str:
+    """What a user reads when a run fails with `exc`: a sentence of the cause, never a Python
+    class name or a traceback (those are kept in the failed result's `traceback`)."""
+    if isinstance(exc, RunStopped):
+        return exc.reason
+    text = " ".join(str(exc).split())
+    if isinstance(exc, OSError) and exc.strerror:
+        text = f"{exc.strerror}" + (f": {exc.filename}" if exc.filename else "")
+    for kind, words in _KIND_WORDS:
+        if isinstance(exc, kind):
+            return f"{words}: {text}" if text else words
+    if isinstance(exc, (*_OWN_SENTENCES, OSError)) and text:
+        return text
+    return f"{INTERNAL_ERROR}: {text}" if text else INTERNAL_ERROR

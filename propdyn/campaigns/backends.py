@@ -37,8 +37,7 @@ def available_cores() -> int:
 
 
 STOP_SIGNAL_OF = {signal.SIGINT: signal.SIGUSR1, signal.SIGTERM: signal.SIGTERM}
-REASON_OF = {signal.SIGUSR1: ("interrupted (SIGINT)", 130),
-             signal.SIGTERM: ("terminated (SIGTERM)", 143)}
+REASON_OF = {signal.SIGUSR1: (signal.SIGINT, 130), signal.SIGTERM: (signal.SIGTERM, 143)}
 
 
 def _request_stop(signum: int, frame: Any) -> None:
@@ -46,7 +45,8 @@ def _request_stop(signum: int, frame: Any) -> None:
     next check; nothing is raised here (compiled code may be running)."""
     from propdyn import run_control
 
-    run_control.request_stop(*REASON_OF[signum])
+    stopped_by, exit_code = REASON_OF[signum]
+    run_control.request_stop(run_control.signal_reason(stopped_by), exit_code)
 
 
 def _worker_setup() -> None:

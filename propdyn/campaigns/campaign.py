@@ -34,6 +34,8 @@ from propdyn.campaigns.execute import (  # noqa: F401
     Tally,
     campaign_identity,
     check_output_folder,
+    check_room,
+    room_needed,
     execute_run,
     is_complete,
     run_campaign,
@@ -41,6 +43,7 @@ from propdyn.campaigns.execute import (  # noqa: F401
 from propdyn.campaigns.plan import (  # noqa: F401
     MIN_ID_DIGITS,
     RUNS_DIR,
+    CampaignPlan,
     SINGLE_SCENARIO_PREFIX,
     PlannedRun,
     RunTask,

@@ -25,6 +25,7 @@ from propdyn.campaigns.campaign import (
     Tally,
     campaign_identity,
     check_output_folder,
+    check_room,
     plan_campaign,
     run_campaign,
 )
@@ -72,6 +73,9 @@ def batch(
         raise typer.Exit(BAD_INPUT_EXIT)
     identity = campaign_identity(plan, sources, sweeps, overrides)
     _usage_guard(check_output_folder, output, resume, identity)
+    warning = _usage_guard(check_room, plan, output, resume)  # before any run or folder
+    if warning:
+        typer.echo(f"warning: {warning}", err=True)
     # from here on a signal is the campaign's: before the runs it stops them from starting,
     # after them it cannot cut the table or the summary short
     with StopRequest() as stop:

@@ -25,6 +25,7 @@ from propdyn.results.hdf5 import (
     STATUS_COMPLETE,
     HDF5Sink,
     OutputPathError,
+    ResultFileError,
     ResultWriteError,
     estimated_file_bytes,
     format_bytes,
@@ -32,7 +33,13 @@ from propdyn.results.hdf5 import (
     read_result,
     sample_count,
 )
-from propdyn.run_control import OneShotCheck, RunStopped, request_stop, stop_on_signals
+from propdyn.run_control import (
+    OneShotCheck,
+    RunStopped,
+    failure_sentence,
+    request_stop,
+    stop_on_signals,
+)
 from propdyn.run_control import check as check_stop
 from propdyn.scenarios.errors import Problem, ScenarioError
 from propdyn.scenarios.load import LoadedScenario, load_scenario
@@ -59,6 +66,9 @@ def run(
         None, "--max-wall", metavar="SECONDS", min=0.0,
         help="Stop the run (failed, with its samples so far) after this much wall time."),
     mc_run: int | None = MC_RUN_OPTION,
+    debug: bool = typer.Option(False, "--debug", metavar="",
+                               help="On an internal error, also print the Python traceback "
+                                    "(kept in the failed result's `traceback` attribute)."),
     compare_mass_models: bool = typer.Option(
         False, "--compare-mass-models", metavar="",
         help="Run with the full and the quasi-static mass model: OUT-full.h5, "
@@ -72,10 +82,11 @@ def run(
             from propdyn.mass_model_comparison import run_both
 
             return run_both(scenario, overrides, output, report, quiet, mc_run)
-        _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict)
+        _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict, debug)
 
 
-def _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict) -> None:
+def _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict,
+         debug=False) -> None:
     try:
         loaded = select_mc_run(load_scenario(scenario, overrides), mc_run)
     except ScenarioError as err:
@@ -103,9 +114,22 @@ def _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict) -
                 f"; the complete result already at {out} is untouched")
         typer.echo(f"run failed: {sink.message} (kept in {sink.path}, status 'failed'{kept})",
                    err=True)
+        if debug:
+            print_traceback(sink.path)
         if stopped:
             exit_now(stopped.exit_code)
         raise typer.Exit(FAILED_RUN_EXIT)
+
+
+def print_traceback(path: Path) -> None:
+    """--debug: the traceback of the error that failed the run, if it was one."""
+    try:
+        with open_result(path, allow_failed=True) as stored:
+            text = str(stored.attrs.get("traceback", ""))
+    except ResultFileError:
+        text = ""
+    typer.echo(text.rstrip() if text else "(no traceback: the run was stopped or failed by a "
+               "check, not by an error)", err=True)
 
 
 def exit_now(code: int) -> None:
@@ -149,7 +173,7 @@ def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStoppe
     except ScenarioError as err:  # physically impossible, found while compiling: bad input
         fail_bad_input(err)
     except Exception as exc:  # a valid scenario the engine cannot build: a failed run
-        _fail_if_open(sink, f"{type(exc).__name__}: {exc}")
+        _fail_if_open(sink, failure_sentence(exc))
         return None
     check_output_size(model, loaded, sink.path)
     try:
@@ -161,7 +185,7 @@ def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStoppe
     except ResultWriteError as exc:
         _fail_if_open(sink, str(exc.strerror))
     except Exception as exc:  # simulate has already marked the file failed; say so
-        _fail_if_open(sink, f"{type(exc).__name__}: {exc}")
+        _fail_if_open(sink, failure_sentence(exc))
     return None
 
 

@@ -28,6 +28,8 @@ import os
 import re
 import resource
 import stat
+import sys
+import traceback
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -251,6 +253,8 @@ class HDF5Sink:
         self._write_error: OSError | None = None  # the file on disk is not to be trusted
         self._out_of_room: OSError | None = None  # no more samples fit; the file is whole
         self._last_time = 0.0  # of the last sample on disk
+        self._appended_time = 0.0  # of the last sample handed over
+        self._traceback = ""  # of an error that failed the run (not a stop request)
         self._non_finite: NonFiniteSample | None = None  # a complete result holds none
         self._bad_time = math.nan
 
@@ -274,6 +278,8 @@ class HDF5Sink:
             return  # the run is ending at its first non-finite sample: nothing after it
         if self.progress is not None and len(time):
             self.progress(float(time[-1]))  # may raise RunStopped: nothing is half-done yet
+        if len(time):
+            self._appended_time = float(time[-1])
         if self._write_error is not None or self._out_of_room is not None:
             raise self._write_error or self._out_of_room
         chunk = {name: self._checked(name, data, len(time)) for name in self._layout}
@@ -312,7 +318,25 @@ class HDF5Sink:
         self._close(STATUS_COMPLETE, "", stats, summary)
 
     def fail(self, message: str, stats: RunStats, summary: dict[str, float]) -> None:
-        self._close(STATUS_FAILED, message, stats, summary)
+        """End the run failed. Called while an exception is handled (the engine's way), the
+        message is made a sentence (no Python class name, see run_control.failure_sentence)
+        and the traceback is kept in the `traceback` attribute for a bug report."""
+        self._close(STATUS_FAILED, self._user_message(message, sys.exc_info()[1]), stats,
+                    summary)
+
+    def _user_message(self, message: str, active: BaseException | None) -> str:
+        from propdyn.run_control import RunStopped, failure_sentence
+
+        if active is None or isinstance(active, (NonFiniteSample, ResultWriteError)):
+            return message
+        if message.startswith(f"{type(active).__name__}:") or not message:
+            message = failure_sentence(active)
+        if isinstance(active, RunStopped):
+            if "at t =" not in message:
+                message += f" at t = {self._appended_time:.9g} s"
+        else:
+            self._traceback = "".join(traceback.format_exception(active))
+        return message
 
     # -- internals -----------------------------------------------------------------------------
     def _open(self) -> None:
@@ -485,6 +509,8 @@ class HDF5Sink:
         attrs["wall_seconds"] = float(stats.wall_seconds)
         attrs["segments"] = int(stats.segments)
         attrs["events"] = np.array([str(e) for e in stats.events], dtype=h5py.string_dtype())
+        if status == STATUS_FAILED and self._traceback:
+            attrs["traceback"] = self._traceback  # where the error came from (--debug)
         group = self._group(SUMMARY_GROUP)  # key figures in the order the engine gives them
         units = group.require_group(SUMMARY_UNITS)  # /summary/units: the unit of each key
         for key, value in summary.items():

@@ -13,6 +13,7 @@ from __future__ import annotations
 import difflib
 import hashlib
 import re
+import stat
 import tomllib
 import typing
 from dataclasses import dataclass
@@ -130,12 +131,35 @@ def _read_source(source: str | Path) -> tuple[str, str]:
     name = str(source).removeprefix(BUILTIN_PREFIX)
     if name in builtin_names():
         return BUILTIN_PREFIX + name, builtin_path(name).read_text(encoding="utf-8")
+    kind = _not_a_file(path)
+    if kind:  # a device, FIFO or folder: never read (/dev/zero would never end)
+        raise ScenarioError(str(source), [Problem("", f"is {kind}, not a scenario file")])
     reason = "no such file" + ("" if path.suffix else f", and {_no_such_builtin(name)}")
     raise ScenarioError(str(source), [Problem("", reason)])
 
 
+MAX_SCENARIO_BYTES = 16 * 2**20  # the built-ins are a few KB; a larger file is not a scenario
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def _not_a_file(path: Path) -> str:
+    """What a path that exists but is not a regular file is ("" if none or absent)."""
+    try:
+        mode = path.stat().st_mode
+    except (OSError, ValueError):
+        return ""
+    return next((kind for is_kind, kind in _KINDS if is_kind(mode)), "")
+
+
 def _read_text(path: Path, label: str) -> str:
     try:
+        size = path.stat().st_size
+        if size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(label, [Problem("", (
+                f"the file is {size / 2**20:.4g} MiB; a scenario is text of a few KB (at most "
+                f"{MAX_SCENARIO_BYTES // 2**20} MiB are read)"))])
         return path.read_text(encoding="utf-8").removeprefix(BOM)  # editors may write one
     except UnicodeDecodeError as exc:
         raise ScenarioError(label, [Problem("", f"not UTF-8 text ({exc.reason} at byte "

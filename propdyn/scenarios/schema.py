@@ -192,7 +192,7 @@ MAX_THRUST = 1e10  # [N]
 MAX_MU = 1e22  # [m^3/s^2]
 MIN_PENDULUM_LENGTH = 1e-4  # [m]
 MIN_TRUNCATION = 0.1  # [sigma]
-MAX_RUNS = 1_000_000
+MAX_RUNS = 2**62  # run indices are 64-bit integers (len(), file names, the table)
 
 UnitVec3 = Annotated[Vec3, AfterValidator(_unit)]
 RotationMatrix = Annotated[Mat3, AfterValidator(_rotation)]
@@ -609,8 +609,9 @@ Dispersion = Annotated[Union[NormalDispersion, UniformDispersion],
 
 
 class MonteCarlo(StrictModel):
-    runs: Annotated[Count, Field(ge=1), _within(None, MAX_RUNS, "each run is a result file and "
-                                                "a table row, all planned up front")]
+    runs: Annotated[Count, Field(ge=1), _within(None, MAX_RUNS, "a run's index is a 64-bit "
+                                                "integer; what a campaign stores is checked "
+                                                "against the disk when it starts")]
     seed: Annotated[Count, Field(ge=0)] = 0
     dispersion: list[Dispersion] = Field(default_factory=list)
 

@@ -72,7 +72,7 @@ def table(out: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
-STOPPED_WORDS = ("interrupted (SIGINT)", "terminated (SIGTERM)")
+STOPPED_WORDS = ("interrupted by SIGINT", "terminated by SIGTERM")
 
 
 def assert_consistent(out: Path) -> None:
@@ -128,7 +128,7 @@ def test_sigterm_stops_the_running_run_and_resume_completes(slow_scenario, tmp_p
     statuses = [row["status"] for row in rows]
     assert statuses.count("complete") == len(kept)
     stopped = [row for row in rows if row["status"] == "failed"]
-    assert len(stopped) <= 1 and all("terminated (SIGTERM)" in r["message"] for r in stopped)
+    assert len(stopped) <= 1 and all("terminated by SIGTERM" in r["message"] for r in stopped)
     assert statuses.count("not_run") == RUNS - len(kept) - len(stopped)
     resume_and_check(slow_scenario, out, kept)
 
@@ -202,7 +202,7 @@ def test_a_signal_stops_each_running_run_within_a_second(tmp_path, signum, delay
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 128 + signum, stderr
     assert took < 2.0, f"the runs stopped {took:.2f} s after the signal"
-    word = "interrupted (SIGINT)" if signum == signal.SIGINT else "terminated (SIGTERM)"
+    word = "interrupted by SIGINT" if signum == signal.SIGINT else "terminated by SIGTERM"
     for row in table(out):
         assert row["status"] == "failed" and word in row["message"], row
     assert_consistent(out)

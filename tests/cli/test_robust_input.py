@@ -69,7 +69,7 @@ CASES = {  # file stem: (scenario data or TOML text, the path named, words of th
                  "GiB"),
     "mu": (_with(coast(), ("environment", "mu"), 1e308), "environment.mu", "at most 1e+22"),
     "truncation": (_mc(limit=1e-300), "montecarlo.dispersion[0].limit", "rejection"),
-    "runs": (_mc(runs=1_000_000_000), "montecarlo.runs", "at most 1e+06"),
+    "runs": (_mc(runs=2**62 + 1), "montecarlo.runs", "64-bit"),
     "deep": ('format = 1\nname = "x"\ndescription = ' + "[" * 5000 + "]" * 5000 + "\n",
              "(file)", "nested too deeply"),
     "digits": ('format = 1\nname = "x"\n[simulation]\nduration = ' + "9" * 5000 + "\n",
