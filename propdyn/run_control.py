@@ -101,6 +101,53 @@ def stop_on_signals(signums: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) 
             signal.signal(signum, handler)
 
 
+def exit_on_signals() -> None:
+    """Until a command installs its own handling: SIGINT or SIGTERM exits at once, 130 / 143,
+    without a traceback (the console script's start, before anything is written)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for signum in SIGNAL_NAMES:
+        if signal.getsignal(signum) is not signal.SIG_IGN:  # `nohup`, `&`: stays ignored
+            signal.signal(signum, _exit_now)
+
+
+def _exit_now(signum: int, frame: object) -> None:
+    os.write(2, f"propdyn: {signal_reason(signum)}; nothing was written\n".encode())
+    os._exit(exit_code_of(signum))
+
+
+class Interrupted(Exception):
+    """A signal during work that runs only Python (drawing a report, writing a table): raised
+    by the handler of `raise_on_signals` at once."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal_reason(signum))
+        self.signum = signum
+        self.exit_code = exit_code_of(signum)
+
+
+@contextmanager
+def raise_on_signals() -> Iterator[None]:
+    """While inside: SIGINT and SIGTERM raise `Interrupted` where Python is (never around
+    compiled code: a raise there can crash the process). A stop already requested raises
+    at once. Main thread only (elsewhere: no-op)."""
+    if _request is not None and _request.exit_code in (130, 143):
+        raise Interrupted(_request.exit_code - 128)
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum: int, frame: object) -> None:
+        raise Interrupted(signum)
+
+    previous = {signum: signal.signal(signum, _raise) for signum in SIGNAL_NAMES}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
 class OneShotCheck:
     """`check()` that raises a pending request once: for hooks the engine may call again
     while it is already ending the run (its fail path flushes the buffered samples)."""

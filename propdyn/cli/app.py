@@ -134,4 +134,7 @@ def _root(
 
 
 def main() -> None:
+    from propdyn.run_control import exit_on_signals
+
+    exit_on_signals()  # a signal before a command handles its own: exit 130/143, no traceback
     app()

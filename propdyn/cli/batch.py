@@ -31,6 +31,7 @@ from propdyn.campaigns.campaign import (
 )
 from propdyn.campaigns.sweeps import parse_sweep
 from propdyn.cli.errors import BAD_INPUT_EXIT, STRICT_OPTION, check_plausible, fail_bad_input
+from propdyn.cli.outputs import report_or_none
 from propdyn.scenarios.errors import ScenarioError
 from propdyn.scenarios.load import load_scenario
 
@@ -81,6 +82,8 @@ def batch(
     with StopRequest() as stop:
         summary, where = _run(plan, output, resume, quiet, stop, identity, workers, scheduler,
                               dask_local)
+        if stop.requested and summary.interrupted_by is None:  # just after the last run
+            summary.interrupted_by = stop.signum
         report_files = _write_report(summary, output) if report and _worth_a_report(summary) \
             else []
         if not quiet:
@@ -121,9 +124,13 @@ def _worth_a_report(summary: CampaignSummary) -> bool:
 
 
 def _write_report(summary: CampaignSummary, output: Path) -> list[Path]:
-    from propdyn.reports.campaign import write_campaign_report  # matplotlib: only when needed
+    """The campaign report; a signal meanwhile removes it and exits 130 / 143 (the runs and
+    the table are written already)."""
+    with report_or_none(output / REPORT_DIR):
+        from propdyn.reports.campaign import write_campaign_report  # matplotlib: when needed
 
-    return write_campaign_report(summary.rows, output / REPORT_DIR, title=f"campaign {output.name}")
+        return write_campaign_report(summary.rows, output / REPORT_DIR,
+                                     title=f"campaign {output.name}")
 
 
 class CampaignProgress:

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 from propdyn.results.hdf5 import OutputPathError, check_target, name_max
 
@@ -90,3 +93,41 @@ def available_memory_bytes() -> int | None:
         return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (OSError, ValueError):
         return None
+
+
+@contextmanager
+def report_or_none(folder: Path | str) -> Iterator[None]:
+    """Draw a report inside: a SIGINT or SIGTERM meanwhile stops the drawing at once, removes
+    the files it had written (a report is whole or absent; other files in the folder stay)
+    and exits 130 / 143 without a traceback."""
+    from propdyn.run_control import Interrupted, raise_on_signals
+
+    folder = Path(folder)
+    before = _snapshot(folder)
+    try:
+        with raise_on_signals():
+            yield
+    except Interrupted as stop:
+        removed = [path for path, stamp in _snapshot(folder).items()
+                   if path != folder and before.get(path) != stamp]
+        for path in removed:
+            path.unlink(missing_ok=True)
+        if folder.is_dir() and not any(folder.iterdir()) and folder not in before:
+            folder.rmdir()
+        sys.stderr.write(f"{stop} while drawing the report: the {len(removed)} file(s) it "
+                         f"had written in {folder} removed\n")
+        sys.stderr.flush()
+        sys.stdout.flush()
+        os._exit(stop.exit_code)  # the result file (if any) is closed already
+
+
+def _snapshot(folder: Path) -> dict[Path, tuple[int, int]]:
+    """Every file in the folder with its (mtime, size); the folder itself, if it exists."""
+    if not folder.is_dir():
+        return {}
+    found: dict[Path, tuple[int, int]] = {folder: (0, 0)}
+    for path in folder.iterdir():
+        if path.is_file():
+            info = path.stat()
+            found[path] = (info.st_mtime_ns, info.st_size)
+    return found

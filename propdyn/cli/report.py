@@ -9,7 +9,7 @@ from typing import NoReturn
 import typer
 
 from propdyn.cli.errors import BAD_INPUT_EXIT
-from propdyn.cli.outputs import report_folder
+from propdyn.cli.outputs import report_folder, report_or_none
 from propdyn.results.hdf5 import OutputPathError, ResultFileError, read_result
 
 
@@ -57,10 +57,11 @@ def report(
     except OutputPathError as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(BAD_INPUT_EXIT) from None
-    if len(results) == 1:
-        written = write_report(results[0], out_dir, title)
-    else:
-        written = write_report(results, out_dir, title, labels=labels or None)
+    with report_or_none(out_dir):  # a signal: the partial report removed, exit 130 / 143
+        if len(results) == 1:
+            written = write_report(results[0], out_dir, title)
+        else:
+            written = write_report(results, out_dir, title, labels=labels or None)
     if quiet:
         return
     for result_file, result in zip(result_files, results):

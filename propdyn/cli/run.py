@@ -20,7 +20,13 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from propdyn.campaigns.single import MC_RUN_OPTION, select_mc_run
 from propdyn.cli.errors import BAD_INPUT_EXIT, STRICT_OPTION, check_plausible, fail_bad_input
 from propdyn.engine.output import RunStats
-from propdyn.cli.outputs import available_memory_bytes, free_bytes, report_folder, result_target
+from propdyn.cli.outputs import (
+    available_memory_bytes,
+    free_bytes,
+    report_folder,
+    report_or_none,
+    result_target,
+)
 from propdyn.results.hdf5 import (
     STATUS_COMPLETE,
     HDF5Sink,
@@ -34,13 +40,15 @@ from propdyn.results.hdf5 import (
     sample_count,
 )
 from propdyn.run_control import (
+    Interrupted,
     OneShotCheck,
     RunStopped,
     failure_sentence,
+    raise_on_signals,
     request_stop,
     stop_on_signals,
+    stop_requested,
 )
-from propdyn.run_control import check as check_stop
 from propdyn.scenarios.errors import Problem, ScenarioError
 from propdyn.scenarios.load import LoadedScenario, load_scenario
 
@@ -166,8 +174,12 @@ def ignore_file_size_signal() -> None:
 def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStopped | None:
     """Compile and run; any failure after validation ends as a `failed` result file. Returns
     the stop request (signal, budget) that ended the run, if one did."""
-    from propdyn.engine.simulate import compile_model, simulate  # heavy (numba): only for run
-
+    try:  # importing numba takes a second: a signal meanwhile stops the run at once
+        with raise_on_signals():
+            from propdyn.engine.simulate import compile_model, simulate  # heavy: only for run
+    except Interrupted as stop:
+        request_stop(str(stop), stop.exit_code)
+        return _stopped(sink)
     try:
         model = compile_model(loaded.scenario, source=loaded.source)
     except ScenarioError as err:  # physically impossible, found while compiling: bad input
@@ -176,8 +188,9 @@ def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStoppe
         _fail_if_open(sink, failure_sentence(exc))
         return None
     check_output_size(model, loaded, sink.path)
+    if stop_requested() is not None:  # a signal while loading or compiling: no samples
+        return _stopped(sink)
     try:
-        check_stop()  # a signal while loading or compiling: a failed result, no samples
         simulate(model, sink, progress=progress)
     except RunStopped as stop:
         _fail_if_open(sink, stop.reason)
@@ -187,6 +200,13 @@ def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStoppe
     except Exception as exc:  # simulate has already marked the file failed; say so
         _fail_if_open(sink, failure_sentence(exc))
     return None
+
+
+def _stopped(sink: HDF5Sink) -> RunStopped:
+    """End a run stopped before its first sample: a failed result saying so."""
+    stop = stop_requested()
+    _fail_if_open(sink, f"{stop.reason} before the first sample")
+    return stop
 
 
 def check_output_size(model, loaded: LoadedScenario, out: Path) -> None:
@@ -225,10 +245,13 @@ def _fail_if_open(sink: HDF5Sink, message: str) -> None:
 
 
 def write_run_report(out: Path, report_dir: Path, loaded: LoadedScenario) -> list[Path]:
-    from propdyn.reports.document import write_report
+    """The report of a run; a signal meanwhile removes it and exits 130 / 143 (the result
+    file, closed already, is kept)."""
+    with report_or_none(report_dir):
+        from propdyn.reports.document import write_report
 
-    result = read_result(out, allow_failed=True)
-    return write_report(result, report_dir, title=loaded.scenario.name)
+        result = read_result(out, allow_failed=True)
+        return write_report(result, report_dir, title=loaded.scenario.name)
 
 
 class RunProgress:

@@ -254,6 +254,7 @@ class HDF5Sink:
         self._out_of_room: OSError | None = None  # no more samples fit; the file is whole
         self._last_time = 0.0  # of the last sample on disk
         self._appended_time = 0.0  # of the last sample handed over
+        self._appended_any = False
         self._traceback = ""  # of an error that failed the run (not a stop request)
         self._non_finite: NonFiniteSample | None = None  # a complete result holds none
         self._bad_time = math.nan
@@ -279,7 +280,7 @@ class HDF5Sink:
         if self.progress is not None and len(time):
             self.progress(float(time[-1]))  # may raise RunStopped: nothing is half-done yet
         if len(time):
-            self._appended_time = float(time[-1])
+            self._appended_time, self._appended_any = float(time[-1]), True
         if self._write_error is not None or self._out_of_room is not None:
             raise self._write_error or self._out_of_room
         chunk = {name: self._checked(name, data, len(time)) for name in self._layout}
@@ -332,8 +333,9 @@ class HDF5Sink:
         if message.startswith(f"{type(active).__name__}:") or not message:
             message = failure_sentence(active)
         if isinstance(active, RunStopped):
-            if "at t =" not in message:
-                message += f" at t = {self._appended_time:.9g} s"
+            if "at t =" not in message and "before the first sample" not in message:
+                message += (f" at t = {self._appended_time:.9g} s" if self._appended_any
+                            else " before the first sample")
         else:
             self._traceback = "".join(traceback.format_exception(active))
         return message
