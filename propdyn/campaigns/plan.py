@@ -78,6 +78,7 @@ class CampaignPlan(Sequence):
     def __getitem__(self, index):
         if isinstance(index, slice):
             return [self[i] for i in range(*index.indices(len(self)))]
+        index = self._checked(index)
         scenario, point, mc_run = self._coordinates(index)
         nominal = self.scenarios[scenario]
         inputs, swept, problem = self._point(scenario, point)
@@ -95,6 +96,7 @@ class CampaignPlan(Sequence):
     def inputs_of(self, index: int) -> tuple[str, dict[str, Any]]:
         """(run id, table inputs) of run `index` without building its scenario: for the
         table rows of runs that never started."""
+        index = self._checked(index)
         scenario, point, mc_run = self._coordinates(index)
         inputs, swept, _ = self._point(scenario, point)
         inputs = _with_run(inputs, mc_run)
@@ -106,6 +108,7 @@ class CampaignPlan(Sequence):
         return self.run_id(index), inputs
 
     def run_id(self, index: int) -> str:
+        index = self._checked(index)
         scenario, _, _ = self._coordinates(index)
         nominal = self.scenarios[scenario]
         prefix = SINGLE_SCENARIO_PREFIX if len(self.scenarios) == 1 else nominal.scenario.name
@@ -113,12 +116,17 @@ class CampaignPlan(Sequence):
         digits = max(MIN_ID_DIGITS, len(str(count - 1)))
         return f"{prefix}-{index - self._offsets[scenario]:0{digits}d}"
 
-    def _coordinates(self, index: int) -> tuple[int, int, int | None]:
-        """(scenario, sweep point, Monte Carlo run or None) of run `index`."""
+    def _checked(self, index: int) -> int:
+        """The index counted from 0 (a negative one from the end); IndexError if none."""
+        index = int(index)
         if index < 0:
             index += len(self)
         if not 0 <= index < len(self):
             raise IndexError(f"run {index} of a campaign of {len(self)} runs")
+        return index
+
+    def _coordinates(self, index: int) -> tuple[int, int, int | None]:
+        """(scenario, sweep point, Monte Carlo run or None) of run `index` (0 <= index)."""
         scenario = bisect.bisect_right(self._offsets, index) - 1
         within = index - self._offsets[scenario]
         point, mc_run = divmod(within, self.runs_per_point[scenario])

@@ -186,6 +186,8 @@ MIN_ATOL = 1e-30
 MIN_CONTROL_PERIOD = 1e-4  # [s]
 MAX_SAMPLES = 1_000_000_000  # stored samples per run
 MAX_RK4_STEPS = 10_000_000_000
+MAX_ADAPTIVE_STEPS = 10_000_000_000  # dop853 / rk45 steps a run could take (days of wall)
+RADIANS_PER_STEP = 1.0  # a generous bound of what one adaptive step can turn
 MAX_CONTROL_TICKS = 100_000_000
 MAX_EXIT_RADIUS = 100.0  # [m]
 MAX_THRUST = 1e10  # [N]
@@ -642,7 +644,7 @@ class Scenario(StrictModel):
         checks = (_unique_names, _feeds_name_tanks, _burns_fit, _valves_fit, _pendulum_tanks,
                   _pendulum_shares,
                   _control_thrusters, _orbit_fits_environment, _velocity_needs_orbit,
-                  _dispersions_resolve)
+                  _dispersions_resolve, _rotation_fits)
         _raise_if_any([problem for check in checks for problem in check(self)])
         return self
 
@@ -733,6 +735,27 @@ def _pendulum_shares(s: Scenario) -> list[tuple[Loc, str]]:
             problems.append((("tank", tank_index, "mass"),
                              f"its pendulums carry {carried:.6g} kg, more than the tank's "
                              f"{tank.mass:.6g} kg of propellant"))
+    return problems
+
+
+def _rotation_fits(s: Scenario) -> list[tuple[Loc, str]]:
+    """An adaptive integrator advances a rotation by at most about a radian per step (far
+    less at the tolerances used): a rate whose angle over the run needs more steps than
+    MAX_ADAPTIVE_STEPS would never end."""
+    if s.simulation.integrator == "rk4":
+        return []  # a fixed step: its count is bounded by the step check
+    rates = [(("initial", "attitude", "omega_BN_B"), s.initial.attitude.omega_BN_B)]
+    rates += [(("pendulum", i, key), (getattr(p, key), 0.0, 0.0))
+              for i, p in enumerate(s.pendulum) for key in ("phi_dot", "theta_dot")]
+    problems = []
+    for loc, rate in rates:
+        angle = s.simulation.duration * math.sqrt(sum(c * c for c in rate))
+        if angle / RADIANS_PER_STEP > MAX_ADAPTIVE_STEPS:
+            problems.append((loc, (
+                f"{angle:.3g} rad of rotation over the run (duration x rate): at about "
+                f"{RADIANS_PER_STEP:g} rad per step that is more than {MAX_ADAPTIVE_STEPS:.0e} "
+                "integration steps and the run would not end (a rate in deg/s typed as "
+                "rad/s, or a duration in ms?)")))
     return problems
 
 

@@ -5,6 +5,7 @@ Python exception name. The robust tier: `-m robust`."""
 from __future__ import annotations
 
 import copy
+import os
 from pathlib import Path
 
 import pytest
@@ -74,6 +75,8 @@ CASES = {  # file stem: (scenario data or TOML text, the path named, words of th
              "(file)", "nested too deeply"),
     "digits": ('format = 1\nname = "x"\n[simulation]\nduration = ' + "9" * 5000 + "\n",
                "(file)", "4300 digits"),
+    "spin": (_with(coast(), ("initial", "attitude"), {"omega_BN_B": [1e21, 0.0, 0.0]}),
+             "initial.attitude.omega_BN_B", "would not end"),
     "unknown_key": (_with(coast(), ("simulation", "durration"), 3.0), "simulation.durration",
                     "did you mean 'duration'?"),
 }
@@ -126,3 +129,18 @@ def test_run_refuses_what_validate_refuses_and_writes_nothing(tmp_path: Path):
     done = propdyn("run", path, "-q", "-o", "out.h5", cwd=tmp_path)
     assert done.returncode == 2 and "control.thrusters" in done.stderr
     assert not list(tmp_path.glob("*.h5")) and not list(tmp_path.glob(".*.h5"))
+
+
+def test_what_is_not_a_scenario_file_is_never_read(tmp_path: Path):
+    """A device (/dev/zero would be read forever), a FIFO (would block), a folder, a huge
+    file: each refused by what it is, exit 2, at once."""
+    os.mkfifo(tmp_path / "pipe.toml")
+    (tmp_path / "folder.toml").mkdir()
+    with open(tmp_path / "huge.toml", "wb") as handle:
+        handle.truncate(17 * 2**20)
+    for source, words in (("/dev/zero", "a character device"), ("pipe.toml", "a FIFO"),
+                          ("folder.toml", "a folder"), ("huge.toml", "17 MiB")):
+        for command in ("validate", "run"):
+            done = propdyn(command, source, cwd=tmp_path, timeout=60)
+            assert done.returncode == 2, (source, done.stderr)
+            assert words in done.stderr and "Traceback" not in done.stderr, done.stderr

@@ -219,3 +219,46 @@ def test_progress_moves_with_each_block_of_samples(monkeypatch, tmp_path):
             sink.append(times, {"hub/mass": np.ones(2048)})
             seen.append(progress._bar.tasks[0].completed)
     assert seen == [2047.0, 4095.0, 6143.0]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("delay", [0.3, 0.8, 1.5])
+def test_a_signal_before_the_first_sample_exits_cleanly(tmp_path, signum, delay):
+    """While Python starts, parses, validates and imports the engine: whatever the moment,
+    exit 130 / 143 at once, no traceback, no partial file; a result, if any, says failed."""
+    scenario = write_scenario(tmp_path, coast(duration=1e5, output_interval=0.01))
+    process = start("run", scenario, "-q", "-o", "out.h5", cwd=tmp_path)
+    time.sleep(delay)
+    took, _, err = signal_and_wait(process, signum)
+    assert process.returncode == EXIT_OF[signum], err
+    assert "Traceback" not in err and not partials(tmp_path)
+    assert took < STOP_WITHIN or (tmp_path / "out.h5").exists()  # kernel loading: see above
+    if (tmp_path / "out.h5").exists():
+        status, message, _ = stored(tmp_path / "out.h5")
+        assert status == "failed" and ("SIGINT" if signum == signal.SIGINT else "SIGTERM") \
+            in message
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_drawing_the_report_removes_it_and_keeps_the_result(tmp_path, signum):
+    (tmp_path / "rep").mkdir()
+    (tmp_path / "rep" / "mine.txt").write_text("not the report's")
+    process = start("run", "rocket-uniform", "-q", "-o", "out.h5", "--report", "rep",
+                    cwd=tmp_path)
+    deadline = time.monotonic() + 600
+    while not list((tmp_path / "rep").glob("*.png")):
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    took, _, err = signal_and_wait(process, signum)
+    assert process.returncode == EXIT_OF[signum], err
+    assert took < STOP_WITHIN and "Traceback" not in err and "while drawing the report" in err
+    assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == ["mine.txt"]
+    assert stored(tmp_path / "out.h5")[0] == "complete"
+    again = start("report", "out.h5", "-o", "rep2", cwd=tmp_path)  # the report command too
+    while not list(tmp_path.glob("rep2/*.png")):
+        assert again.poll() is None, again.communicate()
+        time.sleep(0.02)
+    _, _, err = signal_and_wait(again, signum)
+    assert again.returncode == EXIT_OF[signum] and "Traceback" not in err, err
+    assert not (tmp_path / "rep2").exists()

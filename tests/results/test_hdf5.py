@@ -293,3 +293,48 @@ def test_a_non_finite_sample_ends_the_run_failed_naming_the_dataset(tmp_path):
     assert "/hub/r_BN_N at t = 7" in stored.message
     np.testing.assert_array_equal(stored.time, np.arange(7.0))
     assert np.isfinite(stored.series["hub/r_BN_N"]).all()
+
+
+@pytest.mark.parametrize("error, sentence", [
+    (ZeroDivisionError("singular mass matrix"), "a division by zero: singular mass matrix"),
+    (NotImplementedError("a torque-free pendulum"),
+     "not supported by this version of propdyn: a torque-free pendulum"),
+    (RuntimeError("integrator step became too small at t = 3 s"),
+     "integrator step became too small at t = 3 s"),
+    (KeyError("hub"), "an internal error of propdyn (please report it with the output of "
+                      "--debug): 'hub'"),
+])
+def test_an_engine_error_is_stored_as_a_sentence_with_its_traceback(tmp_path, error, sentence):
+    """The engine fails a run with `f"{type(exc).__name__}: {exc}"` while handling exc: the
+    file says what happened in words, and keeps the traceback for a bug report."""
+    sink, _ = written(tmp_path)
+    try:
+        raise error
+    except Exception as exc:
+        sink.fail(f"{type(exc).__name__}: {exc}", STATS, {})
+    stored = read_result(tmp_path / "run.h5", allow_failed=True)
+    assert stored.message == sentence
+    assert type(error).__name__ not in stored.message
+    assert type(error).__name__ in stored.attrs["traceback"]
+    assert "test_an_engine_error_is_stored" in stored.attrs["traceback"]  # where it came from
+
+
+def test_a_stop_request_says_when_and_keeps_no_traceback(tmp_path):
+    from propdyn.run_control import RunStopped
+
+    sink, _ = written(tmp_path)  # 200 samples, the last at t = 19.9 s
+    try:
+        raise RunStopped("interrupted by SIGINT (Ctrl-C)", 130)
+    except RunStopped as stop:
+        sink.fail(f"RunStopped: {stop}", STATS, {})
+    stored = read_result(tmp_path / "run.h5", allow_failed=True)
+    assert stored.message == "interrupted by SIGINT (Ctrl-C) at t = 19.9 s"
+    assert "traceback" not in stored.attrs
+    early = HDF5Sink(tmp_path / "early.h5", TOML, "0" * 64)
+    early.begin(LAYOUT)
+    try:
+        raise RunStopped("terminated by SIGTERM", 143)
+    except RunStopped as stop:
+        early.fail(f"RunStopped: {stop}", STATS, {})
+    assert read_result(tmp_path / "early.h5", allow_failed=True).message == \
+        "terminated by SIGTERM before the first sample"
