@@ -32,6 +32,7 @@ from propdyn.campaigns.campaign import (
 from propdyn.campaigns.sweeps import parse_sweep
 from propdyn.cli.errors import BAD_INPUT_EXIT, STRICT_OPTION, check_plausible, fail_bad_input
 from propdyn.cli.outputs import report_or_none
+from propdyn.run_control import Interrupted, raise_on_signals
 from propdyn.scenarios.errors import ScenarioError
 from propdyn.scenarios.load import load_scenario
 
@@ -74,7 +75,12 @@ def batch(
         raise typer.Exit(BAD_INPUT_EXIT)
     identity = campaign_identity(plan, sources, sweeps, overrides)
     _usage_guard(check_output_folder, output, resume, identity)
-    warning = _usage_guard(check_room, plan, output, resume)  # before any run or folder
+    try:  # before any run or folder; writes (and removes) one empty result in a temp folder
+        with raise_on_signals():
+            warning = _usage_guard(check_room, plan, output, resume)
+    except Interrupted as stop:
+        typer.echo(f"propdyn: {stop}; nothing was written", err=True)
+        raise typer.Exit(stop.exit_code) from None
     if warning:
         typer.echo(f"warning: {warning}", err=True)
     # from here on a signal is the campaign's: before the runs it stops them from starting,

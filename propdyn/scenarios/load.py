@@ -114,9 +114,15 @@ def check_torque_authority(scenario: Scenario, label: str) -> None:
 
     try:
         compile_model(scenario, source=label)
-    except ValueError as exc:  # the force mapping's: no torque at all about B
-        if "torque" not in str(exc):
-            raise
+    except ScenarioError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the force mapping's: no torque at all about B
+        if not isinstance(exc, ValueError) or "torque" not in str(exc):
+            from propdyn.run_control import failure_sentence
+
+            raise ScenarioError(label, [Problem("control", (
+                "the engine cannot build this scenario's flight software: "
+                f"{failure_sentence(exc)}"))]) from None
         names = ", ".join(scenario.control.thrusters)
         raise ScenarioError(label, [Problem("control.thrusters", (
             f"the thrusters {names} cannot produce torque ({exc}); the attitude cannot be "
