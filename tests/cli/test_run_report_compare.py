@@ -263,7 +263,9 @@ def test_engine_error_before_the_first_sample_still_leaves_a_failed_file(tmp_pat
     done = CliRunner().invoke(app, ["run", SCENARIO, "-q"])
     assert done.exit_code == 1
     stored = read_result(tmp_path / f"{SCENARIO}.h5", allow_failed=True)
-    assert stored.message == "NotImplementedError: effector not wired yet"
+    # a sentence for the user (no Python class name); the traceback kept for a bug report
+    assert stored.message == "not supported by this version of propdyn: effector not wired yet"
+    assert "NotImplementedError" in stored.attrs["traceback"]
 
 
 @needs_engine
