@@ -67,7 +67,7 @@ class CampaignPlan(Sequence):
         self.out_dir = Path(out_dir)
         self.overrides = tuple(overrides)
         self.points = math.prod(len(s.texts) for s in self.sweeps)
-        self.runs_per_point = [_runs_per_point(nominal) for nominal in scenarios]
+        self.runs_per_point = [_runs_per_point(nominal, self.sweeps) for nominal in scenarios]
         self._offsets = [0]
         for runs in self.runs_per_point:
             self._offsets.append(self._offsets[-1] + self.points * runs)
@@ -196,13 +196,14 @@ Case = tuple[dict[str, Any], LoadedScenario | None, str]
 
 
 def _refuse_sweeping_the_run_count(sweeps: list[Sweep]) -> None:
-    """Every sweep point has the nominal's Monte Carlo runs (that is what makes the plan
-    addressable without building it): `montecarlo.runs` is not swept."""
+    """Every sweep point has the same Monte Carlo runs (that is what makes the plan
+    addressable without building it): `montecarlo.runs` takes one value at most."""
     for sweep in sweeps:
-        if sweep.path.replace(" ", "") == "montecarlo.runs":
+        if _is_run_count(sweep) and len(set(sweep.texts)) > 1:
             raise ScenarioError(SWEEP_LABEL, [Problem(sweep.path, (
-                "the number of Monte Carlo runs cannot be swept (every sweep point has the "
-                "same runs): set it with --set montecarlo.runs=N, one campaign per value"))])
+                "the number of Monte Carlo runs cannot be swept over several values (every "
+                "sweep point has the same runs): one campaign per value, each with "
+                "--set montecarlo.runs=N"))])
 
 
 def _check_sweep_paths(nominal: LoadedScenario, sweeps: list[Sweep],
@@ -235,10 +236,22 @@ def _point_case(nominal: LoadedScenario, point: SweepPoint,
     return inputs, swept, ""
 
 
-def _runs_per_point(loaded: LoadedScenario) -> int:
-    """Runs of each sweep point: the Monte Carlo table's, or one plain run."""
+def _runs_per_point(loaded: LoadedScenario, sweeps: list[Sweep]) -> int:
+    """Runs of each sweep point: the Monte Carlo table's (a one-value sweep of
+    montecarlo.runs sets it for every point, as --set would), or one plain run."""
     montecarlo = loaded.scenario.montecarlo
-    return montecarlo.runs if montecarlo is not None else 1
+    if montecarlo is None:
+        return 1
+    for sweep in sweeps:
+        value = sweep.values[0]
+        if _is_run_count(sweep) and isinstance(value, int) and not isinstance(value, bool) \
+                and value >= 1:
+            return value  # an invalid value fails each point's runs, named by the loader
+    return montecarlo.runs
+
+
+def _is_run_count(sweep: Sweep) -> bool:
+    return sweep.path.replace(" ", "") == "montecarlo.runs"
 
 
 def _with_run(inputs: dict[str, Any], run: int | None) -> dict[str, Any]:
