@@ -75,8 +75,9 @@ def run(
         help="Stop the run (failed, with its samples so far) after this much wall time."),
     mc_run: int | None = MC_RUN_OPTION,
     debug: bool = typer.Option(False, "--debug", metavar="",
-                               help="On an internal error, also print the Python traceback "
-                                    "(kept in the failed result's `traceback` attribute)."),
+                               help="When an error fails the run, also print its Python "
+                                    "traceback (kept in the failed result's `traceback` "
+                                    "attribute)."),
     compare_mass_models: bool = typer.Option(
         False, "--compare-mass-models", metavar="",
         help="Run with the full and the quasi-static mass model: OUT-full.h5, "
