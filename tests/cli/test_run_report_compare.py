@@ -266,6 +266,11 @@ def test_engine_error_before_the_first_sample_still_leaves_a_failed_file(tmp_pat
     # a sentence for the user (no Python class name); the traceback kept for a bug report
     assert stored.message == "not supported by this version of propdyn: effector not wired yet"
     assert "NotImplementedError" in stored.attrs["traceback"]
+    assert "Traceback" not in done.output and "NotImplementedError" not in done.output
+    debug = CliRunner().invoke(app, ["run", SCENARIO, "-q", "--debug", "-o", "debug.h5"])
+    assert debug.exit_code == 1
+    assert "Traceback" in debug.output and "NotImplementedError: effector not wired yet" in \
+        debug.output and "cannot_build" in debug.output  # where it was raised
 
 
 @needs_engine
