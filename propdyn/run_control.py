@@ -60,14 +60,20 @@ def exit_code_of(signum: int) -> int:
     return 128 + int(signum)
 
 
+def signal_reason(signum: int) -> str:
+    """Why a run that a signal stopped failed, as its result's message says it."""
+    if signum == signal.SIGINT:
+        return "interrupted by SIGINT (Ctrl-C)"
+    return f"terminated by {SIGNAL_NAMES.get(signum, f'signal {signum}')}"
+
+
 def _on_signal(signum: int, frame: object) -> None:
     """Only records the request (a Python exception raised while compiled code runs can crash
     the process); a run that has not stopped after HARD_EXIT_AFTER signals is abandoned."""
     global _signals_seen
     _signals_seen += 1
     name = SIGNAL_NAMES.get(signum, f"signal {signum}")
-    reason = "interrupted (SIGINT)" if signum == signal.SIGINT else f"terminated ({name})"
-    request_stop(reason, exit_code_of(signum))
+    request_stop(signal_reason(signum), exit_code_of(signum))
     if _signals_seen >= HARD_EXIT_AFTER:
         os.write(2, f"propdyn: {name} {_signals_seen} times and the run has not stopped; "
                     "exiting without a result\n".encode())
@@ -95,6 +101,53 @@ def stop_on_signals(signums: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) 
             signal.signal(signum, handler)
 
 
+def exit_on_signals() -> None:
+    """Until a command installs its own handling: SIGINT or SIGTERM exits at once, 130 / 143,
+    without a traceback (the console script's start, before anything is written)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for signum in SIGNAL_NAMES:
+        if signal.getsignal(signum) is not signal.SIG_IGN:  # `nohup`, `&`: stays ignored
+            signal.signal(signum, _exit_now)
+
+
+def _exit_now(signum: int, frame: object) -> None:
+    os.write(2, f"propdyn: {signal_reason(signum)}; nothing was written\n".encode())
+    os._exit(exit_code_of(signum))
+
+
+class Interrupted(Exception):
+    """A signal during work that runs only Python (drawing a report, writing a table): raised
+    by the handler of `raise_on_signals` at once."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal_reason(signum))
+        self.signum = signum
+        self.exit_code = exit_code_of(signum)
+
+
+@contextmanager
+def raise_on_signals() -> Iterator[None]:
+    """While inside: SIGINT and SIGTERM raise `Interrupted` where Python is (never around
+    compiled code: a raise there can crash the process). A stop already requested raises
+    at once. Main thread only (elsewhere: no-op)."""
+    if _request is not None and _request.exit_code in (130, 143):
+        raise Interrupted(_request.exit_code - 128)
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum: int, frame: object) -> None:
+        raise Interrupted(signum)
+
+    previous = {signum: signal.signal(signum, _raise) for signum in SIGNAL_NAMES}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
 class OneShotCheck:
     """`check()` that raises a pending request once: for hooks the engine may call again
     while it is already ending the run (its fail path flushes the buffered samples)."""
@@ -106,3 +159,32 @@ class OneShotCheck:
         if not self.raised and _request is not None:
             self.raised = True
             raise _request
+
+
+# -- failure messages ----------------------------------------------------------------------------
+_KIND_WORDS = (  # the first that matches; the exception's own text follows
+    (RecursionError, "too deeply nested to handle"),
+    (ZeroDivisionError, "a division by zero"),
+    (OverflowError, "a number beyond the range of a double"),
+    (FloatingPointError, "a non-finite number"),
+    (MemoryError, "out of memory"),
+    (NotImplementedError, "not supported by this version of propdyn"),
+)
+_OWN_SENTENCES = (ValueError, RuntimeError, ArithmeticError)  # the engine words these itself
+INTERNAL_ERROR = "an internal error of propdyn (please report it with the output of --debug)"
+
+
+def failure_sentence(exc: BaseException) -> str:
+    """What a user reads when a run fails with `exc`: a sentence of the cause, never a Python
+    class name or a traceback (those are kept in the failed result's `traceback`)."""
+    if isinstance(exc, RunStopped):
+        return exc.reason
+    text = " ".join(str(exc).split())
+    if isinstance(exc, OSError) and exc.strerror:
+        text = f"{exc.strerror}" + (f": {exc.filename}" if exc.filename else "")
+    for kind, words in _KIND_WORDS:
+        if isinstance(exc, kind):
+            return f"{words}: {text}" if text else words
+    if isinstance(exc, (*_OWN_SENTENCES, OSError)) and text:
+        return text
+    return f"{INTERNAL_ERROR}: {text}" if text else INTERNAL_ERROR

@@ -25,11 +25,14 @@ from propdyn.campaigns.campaign import (
     Tally,
     campaign_identity,
     check_output_folder,
+    check_room,
     plan_campaign,
     run_campaign,
 )
 from propdyn.campaigns.sweeps import parse_sweep
 from propdyn.cli.errors import BAD_INPUT_EXIT, STRICT_OPTION, check_plausible, fail_bad_input
+from propdyn.cli.outputs import report_or_none
+from propdyn.run_control import Interrupted, raise_on_signals
 from propdyn.scenarios.errors import ScenarioError
 from propdyn.scenarios.load import load_scenario
 
@@ -72,11 +75,21 @@ def batch(
         raise typer.Exit(BAD_INPUT_EXIT)
     identity = campaign_identity(plan, sources, sweeps, overrides)
     _usage_guard(check_output_folder, output, resume, identity)
+    try:  # before any run or folder; writes (and removes) one empty result in a temp folder
+        with raise_on_signals():
+            warning = _usage_guard(check_room, plan, output, resume)
+    except Interrupted as stop:
+        typer.echo(f"propdyn: {stop}; nothing was written", err=True)
+        raise typer.Exit(stop.exit_code) from None
+    if warning:
+        typer.echo(f"warning: {warning}", err=True)
     # from here on a signal is the campaign's: before the runs it stops them from starting,
     # after them it cannot cut the table or the summary short
     with StopRequest() as stop:
         summary, where = _run(plan, output, resume, quiet, stop, identity, workers, scheduler,
                               dask_local)
+        if stop.requested and summary.interrupted_by is None:  # just after the last run
+            summary.interrupted_by = stop.signum
         report_files = _write_report(summary, output) if report and _worth_a_report(summary) \
             else []
         if not quiet:
@@ -117,9 +130,13 @@ def _worth_a_report(summary: CampaignSummary) -> bool:
 
 
 def _write_report(summary: CampaignSummary, output: Path) -> list[Path]:
-    from propdyn.reports.campaign import write_campaign_report  # matplotlib: only when needed
+    """The campaign report; a signal meanwhile removes it and exits 130 / 143 (the runs and
+    the table are written already)."""
+    with report_or_none(output / REPORT_DIR):
+        from propdyn.reports.campaign import write_campaign_report  # matplotlib: when needed
 
-    return write_campaign_report(summary.rows, output / REPORT_DIR, title=f"campaign {output.name}")
+        return write_campaign_report(summary.rows, output / REPORT_DIR,
+                                     title=f"campaign {output.name}")
 
 
 class CampaignProgress:

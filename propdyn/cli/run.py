@@ -20,11 +20,18 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from propdyn.campaigns.single import MC_RUN_OPTION, select_mc_run
 from propdyn.cli.errors import BAD_INPUT_EXIT, STRICT_OPTION, check_plausible, fail_bad_input
 from propdyn.engine.output import RunStats
-from propdyn.cli.outputs import available_memory_bytes, free_bytes, report_folder, result_target
+from propdyn.cli.outputs import (
+    available_memory_bytes,
+    free_bytes,
+    report_folder,
+    report_or_none,
+    result_target,
+)
 from propdyn.results.hdf5 import (
     STATUS_COMPLETE,
     HDF5Sink,
     OutputPathError,
+    ResultFileError,
     ResultWriteError,
     estimated_file_bytes,
     format_bytes,
@@ -32,8 +39,16 @@ from propdyn.results.hdf5 import (
     read_result,
     sample_count,
 )
-from propdyn.run_control import OneShotCheck, RunStopped, request_stop, stop_on_signals
-from propdyn.run_control import check as check_stop
+from propdyn.run_control import (
+    Interrupted,
+    OneShotCheck,
+    RunStopped,
+    failure_sentence,
+    raise_on_signals,
+    request_stop,
+    stop_on_signals,
+    stop_requested,
+)
 from propdyn.scenarios.errors import Problem, ScenarioError
 from propdyn.scenarios.load import LoadedScenario, load_scenario
 
@@ -59,6 +74,10 @@ def run(
         None, "--max-wall", metavar="SECONDS", min=0.0,
         help="Stop the run (failed, with its samples so far) after this much wall time."),
     mc_run: int | None = MC_RUN_OPTION,
+    debug: bool = typer.Option(False, "--debug", metavar="",
+                               help="When an error fails the run, also print its Python "
+                                    "traceback (kept in the failed result's `traceback` "
+                                    "attribute)."),
     compare_mass_models: bool = typer.Option(
         False, "--compare-mass-models", metavar="",
         help="Run with the full and the quasi-static mass model: OUT-full.h5, "
@@ -72,10 +91,11 @@ def run(
             from propdyn.mass_model_comparison import run_both
 
             return run_both(scenario, overrides, output, report, quiet, mc_run)
-        _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict)
+        _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict, debug)
 
 
-def _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict) -> None:
+def _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict,
+         debug=False) -> None:
     try:
         loaded = select_mc_run(load_scenario(scenario, overrides), mc_run)
     except ScenarioError as err:
@@ -103,9 +123,22 @@ def _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict) -
                 f"; the complete result already at {out} is untouched")
         typer.echo(f"run failed: {sink.message} (kept in {sink.path}, status 'failed'{kept})",
                    err=True)
+        if debug:
+            print_traceback(sink.path)
         if stopped:
             exit_now(stopped.exit_code)
         raise typer.Exit(FAILED_RUN_EXIT)
+
+
+def print_traceback(path: Path) -> None:
+    """--debug: the traceback of the error that failed the run, if it was one."""
+    try:
+        with open_result(path, allow_failed=True) as stored:
+            text = str(stored.attrs.get("traceback", ""))
+    except ResultFileError:
+        text = ""
+    typer.echo(text.rstrip() if text else "(no traceback: the run was stopped or failed by a "
+               "check, not by an error)", err=True)
 
 
 def exit_now(code: int) -> None:
@@ -142,18 +175,23 @@ def ignore_file_size_signal() -> None:
 def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStopped | None:
     """Compile and run; any failure after validation ends as a `failed` result file. Returns
     the stop request (signal, budget) that ended the run, if one did."""
-    from propdyn.engine.simulate import compile_model, simulate  # heavy (numba): only for run
-
+    try:  # importing numba takes a second: a signal meanwhile stops the run at once
+        with raise_on_signals():
+            from propdyn.engine.simulate import compile_model, simulate  # heavy: only for run
+    except Interrupted as stop:
+        request_stop(str(stop), stop.exit_code)
+        return _stopped(sink)
     try:
         model = compile_model(loaded.scenario, source=loaded.source)
     except ScenarioError as err:  # physically impossible, found while compiling: bad input
         fail_bad_input(err)
     except Exception as exc:  # a valid scenario the engine cannot build: a failed run
-        _fail_if_open(sink, f"{type(exc).__name__}: {exc}")
+        _fail_if_open(sink, failure_sentence(exc))
         return None
     check_output_size(model, loaded, sink.path)
+    if stop_requested() is not None:  # a signal while loading or compiling: no samples
+        return _stopped(sink)
     try:
-        check_stop()  # a signal while loading or compiling: a failed result, no samples
         simulate(model, sink, progress=progress)
     except RunStopped as stop:
         _fail_if_open(sink, stop.reason)
@@ -161,8 +199,15 @@ def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStoppe
     except ResultWriteError as exc:
         _fail_if_open(sink, str(exc.strerror))
     except Exception as exc:  # simulate has already marked the file failed; say so
-        _fail_if_open(sink, f"{type(exc).__name__}: {exc}")
+        _fail_if_open(sink, failure_sentence(exc))
     return None
+
+
+def _stopped(sink: HDF5Sink) -> RunStopped:
+    """End a run stopped before its first sample: a failed result saying so."""
+    stop = stop_requested()
+    _fail_if_open(sink, f"{stop.reason} before the first sample")
+    return stop
 
 
 def check_output_size(model, loaded: LoadedScenario, out: Path) -> None:
@@ -201,10 +246,13 @@ def _fail_if_open(sink: HDF5Sink, message: str) -> None:
 
 
 def write_run_report(out: Path, report_dir: Path, loaded: LoadedScenario) -> list[Path]:
-    from propdyn.reports.document import write_report
+    """The report of a run; a signal meanwhile removes it and exits 130 / 143 (the result
+    file, closed already, is kept)."""
+    with report_or_none(report_dir):
+        from propdyn.reports.document import write_report
 
-    result = read_result(out, allow_failed=True)
-    return write_report(result, report_dir, title=loaded.scenario.name)
+        result = read_result(out, allow_failed=True)
+        return write_report(result, report_dir, title=loaded.scenario.name)
 
 
 class RunProgress:
