@@ -11,17 +11,14 @@ import os
 from pathlib import Path
 from typing import Sequence
 
-from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
 from propdyn.engine.output import Result
-from propdyn.reports.figures import (
-    PAGE_DPI, Run, make_figures, members, new_figure, parse_scenario,
-)
+from propdyn.reports.figures import Run, make_figures, members, new_figure, parse_scenario
+from propdyn.reports.pages import save_pages
 from propdyn.results.units import COUNT, is_count, summary_unit
 
 PDF_NAME = "report.pdf"
-PNG_DPI = PAGE_DPI
 SHOWN_KEY_FIGURES = ("final_mass", "propellant_used")  # on their own lines of the summary
 MAX_EVENT_ROWS = 24
 PNG_COMPRESSION = 3  # zlib level: files 20 % larger than level 6, encoded 40 % faster
@@ -51,18 +48,15 @@ def save_figures(out_dir: Path, figures: dict[str, Figure], first_page: Figure |
                  title: str, pdf_name: str) -> list[Path]:
     """`<name>.png` per figure, then one PDF: the first page(s), then the figures. The paths
     written (PNGs, then the PDF)."""
-    written = []
-    for name, figure in figures.items():
-        written.append(out_dir / f"{name}.png")
-        figure.savefig(written[-1], dpi=PNG_DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
-    written.append(out_dir / pdf_name)
-    pages = first_page if isinstance(first_page, list) else [first_page]
-    with PdfPages(written[-1], metadata={"Title": title, "Creator": "propdyn"}) as pdf:
-        for page in pages:
-            pdf.savefig(page)
-        for figure in figures.values():
-            pdf.savefig(figure)
-    return written
+    first = first_page if isinstance(first_page, list) else [first_page]
+    pngs = [out_dir / f"{name}.png" for name in figures]
+    pdf = out_dir / pdf_name
+    # each figure drawn once, for its PNG and its PDF page (reports/pages.py)
+    save_pages([(page, None, True) for page in first]
+               + [(figure, png, True) for figure, png in zip(figures.values(), pngs)],
+               pdf, metadata={"Title": title, "Creator": "propdyn"},
+               png_kwargs={"compress_level": PNG_COMPRESSION})
+    return [*pngs, pdf]
 
 
 # -- the summary page ---------------------------------------------------------------------------

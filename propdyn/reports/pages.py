@@ -1,0 +1,166 @@
+"""Each report page drawn once: one Agg renderer paints the PNG and hands every drawing
+primitive, scaled from pixels to points, to the PDF page's renderer as well.
+
+Saving a figure to PNG and then to a PDF page draws it twice: every artist, tick, text
+layout and transform is computed again for the PDF, which was about a third of a report's
+time. Here the figure is drawn once; the PDF still gets vector paths and text (the same
+calls matplotlib's own PDF backend receives, at the same positions in points), only the
+work above the renderer is shared. One renderer serves every page (all pages have one
+size), so matplotlib's text-metrics cache, keyed by renderer, is reused across pages.
+
+The Agg side is untouched, so the PNG is the one `Figure.savefig` writes; the PDF side
+differs from `PdfPages.savefig` only in where its numbers come from (pixels x 72/dpi).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Iterable
+
+import matplotlib as mpl
+from matplotlib.backends.backend_agg import RendererAgg
+from matplotlib.backends.backend_pdf import PdfFile, RendererPdf
+from matplotlib.figure import Figure
+from matplotlib.transforms import Affine2D, Bbox, TransformedPath
+
+
+class PageRenderer(RendererAgg):
+    """An Agg renderer that also draws on a PDF page (`page`, None: PNG only)."""
+
+    page: RendererPdf | None = None
+    _FORWARDED = ("draw_markers", "draw_path_collection", "draw_quad_mesh", "draw_image",
+                  "draw_gouraud_triangles")
+
+    def __init__(self, width: float, height: float, dpi: float):
+        self._points = 72.0 / dpi
+        self._to_points = Affine2D().scale(self._points)
+        self._clips: dict[int, tuple[object, object]] = {}
+        super().__init__(width, height, dpi)
+
+    def _update_methods(self) -> None:
+        # Agg binds these C methods per instance (and again around agg filters): wrap them
+        super()._update_methods()
+        self._agg = {name: getattr(self, name) for name in self._FORWARDED}
+        for name in self._FORWARDED:
+            setattr(self, name, getattr(self, f"_both_{name}"))
+
+    def start_page(self, page: RendererPdf | None) -> None:
+        self.clear()
+        self.page = page
+        self._clips = {}
+
+    # -- the PDF side's graphics context: the same, clip boxes and paths in points ---------
+    def _pdf_gc(self, gc):
+        pdf_gc = self.page.new_gc()
+        pdf_gc.copy_properties(gc)
+        # The PDF renderer compares clips by identity to avoid re-clipping: one scaled
+        # object per source object per page.
+        rect = gc.get_clip_rectangle()
+        if rect is not None:
+            pdf_gc.set_clip_rectangle(self._scaled(rect, lambda r: Bbox(
+                r.get_points() * self._points)))
+        if gc._clippath is not None:
+            pdf_gc._clippath = self._scaled(gc._clippath, self._scaled_path)
+        return pdf_gc
+
+    def _scaled_path(self, clip: TransformedPath) -> TransformedPath:
+        path, affine = clip.get_transformed_path_and_affine()
+        return TransformedPath(path, affine + self._to_points)
+
+    def _scaled(self, source, make):
+        key = id(source)
+        found = self._clips.get(key)
+        if found is None or found[0] is not source:
+            found = self._clips[key] = (source, make(source))
+        return found[1]
+
+    # -- every primitive, on both --------------------------------------------------------------
+    def draw_path(self, gc, path, transform, rgbFace=None):
+        super().draw_path(gc, path, transform, rgbFace)
+        if self.page is not None:
+            self.page.draw_path(self._pdf_gc(gc), path, transform + self._to_points, rgbFace)
+
+    def _both_draw_markers(self, gc, marker_path, marker_trans, path, trans, rgbFace=None):
+        self._agg["draw_markers"](gc, marker_path, marker_trans, path, trans, rgbFace)
+        if self.page is not None:
+            self.page.draw_markers(self._pdf_gc(gc), marker_path,
+                                   marker_trans + self._to_points, path,
+                                   trans + self._to_points, rgbFace)
+
+    def _both_draw_path_collection(self, gc, master_transform, paths, all_transforms,
+                                   offsets, offset_trans, *rest, **kwargs):
+        self._agg["draw_path_collection"](gc, master_transform, paths, all_transforms,
+                                          offsets, offset_trans, *rest, **kwargs)
+        if self.page is not None:
+            # point = offset_trans(offset) + master(all_i(vertex)), all in pixels: scaling
+            # both the master and the offset transform scales the whole.
+            self.page.draw_path_collection(self._pdf_gc(gc), master_transform + self._to_points,
+                                           paths, all_transforms, offsets,
+                                           offset_trans + self._to_points, *rest, **kwargs)
+
+    def _both_draw_quad_mesh(self, gc, master_transform, mesh_width, mesh_height,
+                             coordinates, offsets, offset_trans, *rest, **kwargs):
+        self._agg["draw_quad_mesh"](gc, master_transform, mesh_width, mesh_height,
+                                    coordinates, offsets, offset_trans, *rest, **kwargs)
+        if self.page is not None:
+            self.page.draw_quad_mesh(self._pdf_gc(gc), master_transform + self._to_points,
+                                     mesh_width, mesh_height, coordinates, offsets,
+                                     offset_trans + self._to_points, *rest, **kwargs)
+
+    def _both_draw_gouraud_triangles(self, gc, triangles, colors, transform):
+        self._agg["draw_gouraud_triangles"](gc, triangles, colors, transform)
+        if self.page is not None:
+            self.page.draw_gouraud_triangles(self._pdf_gc(gc), triangles, colors,
+                                             transform + self._to_points)
+
+    def _both_draw_image(self, gc, x, y, image, transform=None):
+        # Agg resamples images to its pixel grid (option_scale_image is False): the PDF
+        # embeds that raster at the page's dpi, like a rasterized artist.
+        self._agg["draw_image"](gc, x, y, image, *([] if transform is None else [transform]))
+        if self.page is not None:
+            self.page.draw_image(self._pdf_gc(gc), x * self._points, y * self._points, image)
+
+    def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
+        super().draw_text(gc, x, y, s, prop, angle, ismath=ismath, mtext=mtext)
+        if self.page is not None:  # Agg's text y runs downwards (flipy), the PDF's upwards
+            self.page.draw_text(self._pdf_gc(gc), x * self._points,
+                                (self.height - y) * self._points, s, prop, angle,
+                                ismath=ismath, mtext=mtext)
+
+    def draw_tex(self, gc, x, y, s, prop, angle, *, mtext=None):
+        super().draw_tex(gc, x, y, s, prop, angle, mtext=mtext)
+        if self.page is not None:
+            self.page.draw_tex(self._pdf_gc(gc), x * self._points,
+                               (self.height - y) * self._points, s, prop, angle, mtext=mtext)
+
+
+def save_pages(pages: Iterable[tuple[Figure, Path | None, bool]], pdf_path: str | os.PathLike,
+               metadata: dict, png_kwargs: dict) -> None:
+    """Draw each (figure, png_path or None, in_pdf) once: the PNG (at the figure's dpi) and,
+    when in_pdf, the next page of `pdf_path`, in order. The figures must share one size."""
+    pdf = PdfFile(pdf_path, metadata=metadata)
+    renderer = None
+    try:
+        for figure, png, in_pdf in pages:
+            width_in, height_in = figure.get_size_inches()
+            width, height = figure.bbox.size
+            if renderer is None or (renderer.width, renderer.height, renderer.dpi) != (
+                    width, height, figure.dpi):
+                renderer = PageRenderer(width, height, figure.dpi)
+            page = None
+            if in_pdf:
+                pdf.newPage(width_in, height_in)
+                page = RendererPdf(pdf, figure.dpi, height_in, width_in)
+            renderer.start_page(page)
+            figure.draw(renderer)
+            if page is not None:
+                page.finalize()
+                pdf.endStream()
+            renderer.page = None
+            if png is not None:
+                mpl.image.imsave(png, renderer.buffer_rgba(), format="png", origin="upper",
+                                 dpi=figure.dpi, pil_kwargs=png_kwargs)
+        pdf.finalize()
+    finally:
+        pdf.close()
