@@ -482,7 +482,7 @@ def central_body(scenario: dict) -> tuple[float, float] | None:
     name = env.get("central_body", "none")
     if name == "none":
         return None
-    from propdyn.scenarios.schema import CENTRAL_BODIES  # the one table of bodies
+    from propdyn.scenarios.bodies import CENTRAL_BODIES  # the one table, without pydantic
 
     body = CENTRAL_BODIES.get(name)
     mu, radius = env.get("mu", body.mu if body else None), env.get("radius",

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
@@ -24,6 +23,7 @@ from pydantic import (
     model_validator,
 )
 
+from propdyn.scenarios.bodies import CENTRAL_BODIES, CentralBody  # noqa: F401  (re-exported)
 from propdyn.scenarios.field_paths import (  # noqa: F401  (re-exported for older imports)
     ByName,
     PathStep,
@@ -41,20 +41,6 @@ FILL_TOLERANCE = 1e-9  # relative: an initial mass equal to the full tank's is a
 PARALLEL_TOLERANCE = 1e-12  # relative |r x v|: r and v parallel (no orbit plane)
 TIME_TOLERANCE = 1e-12  # relative: start + duration rounding must not reject a burn that fits
 
-
-@dataclass(frozen=True)
-class CentralBody:
-    mu: float  # [m^3/s^2]
-    radius: float  # [m] equatorial
-    j2: float  # the body's own J2, for reference; a scenario switches J2 on with `j2`
-
-
-CENTRAL_BODIES = {  # the one table: the engine reads mu and radius from the validated Environment
-    "earth": CentralBody(mu=3.986004418e14, radius=6378137.0, j2=1.08262668e-3),
-    "moon": CentralBody(mu=4.9028e12, radius=1738100.0, j2=2.027e-4),
-    "mars": CentralBody(mu=4.282837e13, radius=3396200.0, j2=1.96045e-3),
-    "sun": CentralBody(mu=1.32712440018e20, radius=695700000.0, j2=0.0),
-}
 
 NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_-]*$"  # used in HDF5 paths and `tank[name]` paths
 SCENARIO_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"  # used in file names

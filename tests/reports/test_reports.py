@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -249,6 +251,27 @@ def test_report_from_a_stored_failed_run_uses_its_scenario_text(tmp_path):
     written = write_report(stored, tmp_path / "report")
     assert written[-1].name == PDF_NAME
     assert b"synthetic-rocket" in (tmp_path / "report" / PDF_NAME).read_bytes()  # PDF title
+
+
+def test_report_of_an_orbit_imports_neither_the_schema_nor_the_kernels(tmp_path):
+    """A report is a plotting job: the central body's mu and radius come from
+    scenarios/bodies.py, not from the pydantic schema (0.3 s); numba and scipy stay out."""
+    sink = HDF5Sink(tmp_path / "orbit.h5", SCENARIO + '[environment]\ncentral_body = "earth"\n',
+                    "0" * 64)
+    sink.begin(full_layout())
+    time = np.linspace(0.0, 600.0, 601)
+    sink.append(time, samples(time, full_layout()))
+    sink.finish(STATS, SUMMARY)
+    code = ("import sys; from propdyn.reports.document import write_report; "
+            "from propdyn.results.hdf5 import read_result; "
+            f"written = write_report(read_result({str(tmp_path / 'orbit.h5')!r}), "
+            f"{str(tmp_path / 'report')!r}); print(*[path.stem for path in written]); "
+            "print(*[name for name in ('pydantic', 'numba', 'scipy') if name in sys.modules])")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    written, imported = done.stdout.split("\n")[:2]
+    assert {"orbit", "elements"} <= set(written.split())  # the body was found
+    assert imported == ""
 
 
 def test_empty_run_gives_a_summary_page_only(tmp_path):
