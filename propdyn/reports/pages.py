@@ -14,15 +14,41 @@ differs from `PdfPages.savefig` only in where its numbers come from (pixels x 72
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Iterable
 
-import matplotlib as mpl
-from matplotlib.backends.backend_agg import RendererAgg
-from matplotlib.backends.backend_pdf import PdfFile, RendererPdf
-from matplotlib.figure import Figure
-from matplotlib.transforms import Affine2D, Bbox, TransformedPath
+import numpy as np
+
+
+def _defer_font_subsetting() -> None:
+    """matplotlib's PDF backend imports fontTools.subset (0.15-0.3 s) when it is imported;
+    it uses it only to embed TrueType (pdf.fonttype 42) subsets, never for the Type 3 fonts
+    of these reports. Imported lazily (importlib.util.LazyLoader): loaded on first use."""
+    if "fontTools.subset" in sys.modules or "matplotlib.backends.backend_pdf" in sys.modules:
+        return
+    import fontTools
+
+    spec = importlib.util.find_spec("fontTools.subset")
+    if spec is None or spec.loader is None:
+        return
+    spec.loader = importlib.util.LazyLoader(spec.loader)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["fontTools.subset"] = module
+    spec.loader.exec_module(module)
+    fontTools.subset = module  # `from fontTools import subset` finds it without loading it
+
+
+_defer_font_subsetting()
+
+import matplotlib as mpl  # noqa: E402
+from matplotlib.backends.backend_agg import RendererAgg  # noqa: E402
+from matplotlib.backends.backend_pdf import PdfFile, RendererPdf  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.transforms import Affine2D, Bbox, TransformedPath  # noqa: E402
 
 
 class PageRenderer(RendererAgg):
@@ -141,6 +167,9 @@ def save_pages(pages: Iterable[tuple[Figure, Path | None, bool]], pdf_path: str 
     when in_pdf, the next page of `pdf_path`, in order. The figures must share one size."""
     pdf = PdfFile(pdf_path, metadata=metadata)
     renderer = None
+    # PNG encoding (zlib, without the GIL) overlaps the drawing of the next page
+    encoder = ThreadPoolExecutor(max_workers=1)
+    encoded = []
     try:
         for figure, png, in_pdf in pages:
             width_in, height_in = figure.get_size_inches()
@@ -158,9 +187,13 @@ def save_pages(pages: Iterable[tuple[Figure, Path | None, bool]], pdf_path: str 
                 page.finalize()
                 pdf.endStream()
             renderer.page = None
-            if png is not None:
-                mpl.image.imsave(png, renderer.buffer_rgba(), format="png", origin="upper",
-                                 dpi=figure.dpi, pil_kwargs=png_kwargs)
+            if png is not None:  # a copy: the renderer paints the next page meanwhile
+                encoded.append(encoder.submit(
+                    mpl.image.imsave, png, np.array(renderer.buffer_rgba()), format="png",
+                    origin="upper", dpi=figure.dpi, pil_kwargs=png_kwargs))
         pdf.finalize()
+        for done in encoded:
+            done.result()  # an encoding error is raised here
     finally:
+        encoder.shutdown(wait=True)
         pdf.close()
