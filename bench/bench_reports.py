@@ -1,7 +1,8 @@
 """Report benchmark: wall time of `propdyn report RESULT.h5` (the whole command, as a user
 runs it: start-up, reading, every figure, every PNG and the PDF) and of the in-process
 `write_report` alone, for result files of the built-ins. Prints min and median of repeats,
-the PDF size and the machine's load average (this VM is shared: say what else ran).
+the PDF size, the machine's load average and its busiest other processes (this VM is
+shared: say what else ran).
 
     python bench/bench_reports.py [--repeats 5] [--cases rocket-centrifugal leo-to-geo]
                                   [--results DIR] [--code DIR]
@@ -24,6 +25,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from bench_startup import load_line  # the load and the busiest other processes (same folder)
 
 PROPDYN = [sys.executable, "-m", "propdyn"]
 ENV = dict(os.environ)
@@ -88,8 +91,7 @@ def main() -> None:
     import propdyn
     print(f"propdyn from {Path(propdyn.__file__).parent}")
     args.results.mkdir(parents=True, exist_ok=True)
-    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
-          f"({os.cpu_count()} CPUs)")
+    print(f"before: {load_line()} ({os.cpu_count()} CPUs)")
     print(f"{'case':<20} {'samples':>8} {'what':<22} {'wall min':>9} {'median':>7} "
           f"{'CPU min':>8} {'median':>7} {'target':>7} {'PDF kB':>7}   (seconds)")
     for case in args.cases:
@@ -108,7 +110,7 @@ def main() -> None:
                   f"{statistics.median(cpus):7.2f} "
                   f"{(f'{target:.1f}' if target and what.startswith('propdyn') else ''):>7} "
                   f"{extra:>7}", flush=True)
-    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"after: {load_line()}")
 
 
 if __name__ == "__main__":

@@ -17,7 +17,8 @@ for an installed package; one untimed call first fills the caches (kernels, sche
 The run's fixed cost is the wall time of `propdyn run gps-slosh` at 1 s output minus the
 `wall_seconds` the result file records for simulating (docs/results.md). --breakdown adds
 where that fixed cost goes, phase by phase in one process, and how long loading the cached
-kernels takes (the first simulate minus a second, identical one).
+kernels takes (the first simulate minus a second, identical one), which kernels the first
+simulate loads and how long each load takes.
 """
 
 from __future__ import annotations
@@ -133,6 +134,22 @@ if hasattr(_jit_cache, "cache_status"):
 from propdyn.scenarios.load import load_scenario
 loaded = load_scenario("gps-slosh", ["simulation.output_interval=1.0"]); mark("load_scenario")
 import numba; mark("import numba")
+from numba.core import base as nb_base, dispatcher as nb_dispatcher
+kernels, context = [], [0.0, 0.0]
+def _loading(original, into):  # wall and CPU of each first call of a kernel (its cache load)
+    def timed(*args, **kwargs):
+        w, c = time.perf_counter(), time.process_time()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            into(args[0], time.perf_counter() - w, time.process_time() - c)
+    return timed
+nb_dispatcher.Dispatcher._compile_for_args = _loading(
+    nb_dispatcher.Dispatcher._compile_for_args,
+    lambda d, w, c: kernels.append((d.py_func.__module__ + "." + d.py_func.__qualname__, w, c)))
+def _context(_, w, c):
+    context[0] += w; context[1] += c
+nb_base.BaseContext.refresh = _loading(nb_base.BaseContext.refresh, _context)
 from propdyn.engine.simulate import compile_model, simulate; mark("import propdyn.engine")
 model = compile_model(loaded.scenario, source=loaded.source); mark("compile_model")
 from propdyn.results.hdf5 import HDF5Sink
@@ -141,6 +158,7 @@ simulate(model, sink); mark("simulate (first: loads the cached kernels)")
 sink = HDF5Sink(sys.argv[1] + ".2", loaded.toml_text, loaded.sha256, {})
 simulate(model, sink); mark("simulate again, same model (kernels in memory)")
 print(json.dumps([(name, b - a, d - c) for (_, a, c), (name, b, d) in zip(t, t[1:])]))
+print(json.dumps({"kernels": kernels, "context": context}))
 """
 
 
@@ -148,12 +166,23 @@ def run_breakdown(python: str, env, cwd: Path, repeat: int) -> None:
     out = cwd / "breakdown.h5"
     argv = [python, "-c", BREAKDOWN, str(out)]
     timed(argv, env, cwd)
-    runs = [json.loads(timed(argv, env, cwd)[2]) for _ in range(repeat)]
+    outputs = [timed(argv, env, cwd)[2].splitlines() for _ in range(repeat)]
+    runs = [json.loads(lines[0]) for lines in outputs]
+    loads = [json.loads(lines[1]) for lines in outputs]
     print(f"\nwhere a warm run's time goes, in one process ({repeat} repeats; seconds)")
     print(f"  {'phase':<48} {'wall':>28}   {'cpu (process_time)':>28}")
     for i, (name, _, _) in enumerate(runs[0]):
         print(f"  {name:<48} {stats([r[i][1] for r in runs])}   "
               f"{stats([r[i][2] for r in runs])}")
+    kernels = loads[0]["kernels"]
+    print(f"\nkernels loaded from the cache by the first simulate: {len(kernels)} "
+          "(first call of each: numba loads it and what it calls)")
+    for i, (name, _, _) in enumerate(kernels):
+        print(f"  {name:<68} {stats([run['kernels'][i][1] for run in loads])}   "
+              f"{stats([run['kernels'][i][2] for run in loads])}")
+    print(f"  {'of which numba target-context set-up (BaseContext.refresh)':<68} "
+          f"{stats([run['context'][0] for run in loads])}   "
+          f"{stats([run['context'][1] for run in loads])}")
 
 
 def cold_run(python: str, tree: Path | None, cwd: Path, args: list[str]) -> None:
