@@ -5,12 +5,14 @@ the PDF size, the machine's load average and its busiest other processes (this V
 shared: say what else ran).
 
     python bench/bench_reports.py [--repeats 5] [--cases rocket-centrifugal leo-to-geo]
-                                  [--results DIR] [--code DIR]
+                                  [--results DIR] [--code DIR] [--callgrind]
 
 Result files are made once in --results (default /tmp/propdyn-bench-reports) with
 `propdyn run CASE -q` when missing (their simulation is not timed).
 `--code DIR` times another copy of the package instead (a folder holding `propdyn/`, e.g.
 `git archive REV propdyn | tar -x -C DIR`): the "before" of a before/after.
+`--callgrind` adds the instruction count of one `propdyn report` per case (valgrind; minutes):
+on a shared machine the figure that compares, where CPU and wall time move with the load.
 Targets (issue 12): <= 2 s for the 6001-sample rocket result, <= 4 s for leo-to-geo.
 """
 
@@ -26,7 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_startup import load_line  # the load and the busiest other processes (same folder)
+from bench_startup import callgrind_instructions, load_line  # same folder
 
 PROPDYN = [sys.executable, "-m", "propdyn"]
 ENV = dict(os.environ)
@@ -83,6 +85,7 @@ def main() -> None:
     parser.add_argument("--results", type=Path, default=Path(tempfile.gettempdir())
                         / "propdyn-bench-reports")
     parser.add_argument("--code", type=Path, help="time the package found in this folder")
+    parser.add_argument("--callgrind", action="store_true", help="instruction counts too")
     args = parser.parse_args()
     if args.code:
         sys.path.insert(0, str(args.code.resolve()))
@@ -110,6 +113,12 @@ def main() -> None:
                   f"{statistics.median(cpus):7.2f} "
                   f"{(f'{target:.1f}' if target and what.startswith('propdyn') else ''):>7} "
                   f"{extra:>7}", flush=True)
+        if args.callgrind:
+            with tempfile.TemporaryDirectory() as out:
+                count = callgrind_instructions(
+                    [*PROPDYN, "report", str(result.resolve()), "-o", out, "-q"], ENV, Path(out))
+            print(f"{case:<20} {samples:>8} {'instructions (CLI)':<22} "
+                  + (f"{count / 1e9:9.2f} G" if count else "(valgrind failed)"), flush=True)
     print(f"after: {load_line()}")
 
 
