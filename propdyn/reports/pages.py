@@ -1,5 +1,6 @@
 """Each report page drawn once: one Agg renderer paints the PNG and hands every drawing
-primitive, scaled from pixels to points, to the PDF page's renderer as well.
+primitive, scaled from pixels to points, to the PDF page's renderer as well (pages with
+images or rasterized artists, campaign heat maps, get matplotlib's own PDF pass instead).
 
 Saving a figure to PNG and then to a PDF page draws it twice: every artist, tick, text
 layout and transform is computed again for the PDF, which was about a third of a report's
@@ -46,6 +47,7 @@ _defer_font_subsetting()
 
 import matplotlib as mpl  # noqa: E402
 from matplotlib.backends.backend_agg import RendererAgg  # noqa: E402
+from matplotlib.backends.backend_mixed import MixedModeRenderer  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfFile, RendererPdf  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.transforms import Affine2D, Bbox, TransformedPath  # noqa: E402
@@ -177,8 +179,9 @@ def save_pages(pages: Iterable[tuple[Figure, Path | None, bool]], pdf_path: str 
             if renderer is None or (renderer.width, renderer.height, renderer.dpi) != (
                     width, height, figure.dpi):
                 renderer = PageRenderer(width, height, figure.dpi)
+            shared = in_pdf and not needs_raster(figure)
             page = None
-            if in_pdf:
+            if shared:
                 pdf.newPage(width_in, height_in)
                 page = RendererPdf(pdf, figure.dpi, height_in, width_in)
             renderer.start_page(page)
@@ -191,9 +194,35 @@ def save_pages(pages: Iterable[tuple[Figure, Path | None, bool]], pdf_path: str 
                 encoded.append(encoder.submit(
                     mpl.image.imsave, png, np.array(renderer.buffer_rgba()), format="png",
                     origin="upper", dpi=figure.dpi, pil_kwargs=png_kwargs))
+            if in_pdf and not shared:
+                _pdf_pass(figure, pdf, width_in, height_in)
         pdf.finalize()
         for done in encoded:
             done.result()  # an encoding error is raised here
     finally:
         encoder.shutdown(wait=True)
         pdf.close()
+
+
+def needs_raster(figure: Figure) -> bool:
+    """Images and rasterized artists (a colour bar's solids): the PDF backend rasterizes
+    them itself, at its own resolution, which the forwarding above does not do."""
+    return bool(figure.images) or any(
+        axes.images or any(child.get_rasterized() for child in axes.get_children())
+        for axes in figure.axes)
+
+
+def _pdf_pass(figure: Figure, pdf: PdfFile, width_in: float, height_in: float) -> None:
+    """The next page of `pdf` drawn as `PdfPages.savefig` draws it (FigureCanvasPdf.print_pdf:
+    at 72 dpi, through a MixedModeRenderer for the rasterized parts)."""
+    dpi = figure.dpi
+    pdf.newPage(width_in, height_in)
+    figure.dpi = 72  # PDF points
+    try:
+        renderer = MixedModeRenderer(figure, width_in, height_in, dpi,
+                                     RendererPdf(pdf, dpi, height_in, width_in))
+        figure.draw(renderer)
+        renderer.finalize()
+    finally:
+        figure.dpi = dpi
+        pdf.endStream()

@@ -18,7 +18,7 @@ from propdyn.reports.pages import save_pages
 def busy_figure():
     """Every primitive a report uses: lines, markers, a path collection (scatter), a poly
     collection (broken_barh), a shaded span, clipped data, rotated text, a log axis, a
-    legend, a 3-D axes and an image."""
+    legend and a 3-D axes."""
     figure = new_figure("Title with ω and σ_BR")
     lines = figure.add_subplot(2, 2, 1)
     t = np.linspace(0, 10, 400)
@@ -38,7 +38,14 @@ def busy_figure():
     log.semilogy(t, 1e-12 + t ** 4)
     space = figure.add_subplot(2, 2, 4, projection="3d")
     space.plot(np.cos(t), np.sin(t), t)
-    figure.figimage(np.arange(64.0).reshape(8, 8), xo=10, yo=10)
+    return figure
+
+
+def image_figure():
+    figure = new_figure("heat map")
+    axes = figure.add_subplot()
+    image = axes.imshow(np.arange(12.0).reshape(3, 4), origin="lower", aspect="auto")
+    figure.colorbar(image, ax=axes)
     return figure
 
 
@@ -76,7 +83,24 @@ def test_png_identical_and_pdf_the_same_drawing(tmp_path):
         assert np.abs(expected - got).max() < 0.05, operator
     shown = [stream.count(b" Tj") + stream.count(b" TJ") for stream in (ref, once)]
     assert shown[0] > 20 and shown[0] == shown[1]  # the same text runs
-    assert ref.count(b" Do") == once.count(b" Do") > 0  # markers, collections, the image
+    assert ref.count(b" Do") == once.count(b" Do") > 0  # markers and collections
+
+
+def test_pages_with_images_get_matplotlib_s_own_pdf_pass(tmp_path):
+    """A heat map and its colour bar (rasterized solids): the PDF backend rasterizes them
+    itself, so that page is drawn for the PDF as PdfPages.savefig draws it."""
+    reference = image_figure()
+    reference.savefig(tmp_path / "ref.png", dpi=PAGE_DPI)
+    with PdfPages(tmp_path / "ref.pdf") as pdf:
+        pdf.savefig(reference)
+    save_pages([(image_figure(), tmp_path / "map.png", True)], tmp_path / "once.pdf",
+               metadata={}, png_kwargs={})
+    assert np.array_equal(np.asarray(Image.open(tmp_path / "ref.png")),
+                          np.asarray(Image.open(tmp_path / "map.png")))
+    sizes = [re.findall(rb"/Subtype /Image /Width (\d+) /Height (\d+)", path.read_bytes())
+             for path in (tmp_path / "ref.pdf", tmp_path / "once.pdf")]
+    assert len(sizes[0]) == 2 and sizes[0] == sizes[1]  # the map and the colour bar
+    assert content(tmp_path / "ref.pdf") == content(tmp_path / "once.pdf")
 
 
 def test_pages_in_order_and_png_only_pages(tmp_path):
