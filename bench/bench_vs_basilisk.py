@@ -180,7 +180,7 @@ def rhs_costs(model) -> dict[str, float]:
     from numba import njit
 
     from propdyn.engine.integrate import rhs
-    from propdyn.engine.rhs import dynamics
+    from propdyn.engine.dynamics import dynamics
     from propdyn.engine.simulate import _Run
 
     k = model.kernel
@@ -643,13 +643,13 @@ def run_case(case: str, tmp: Path, bsk_python: str | None, duration: float | Non
                   f"states re-evaluated with r_BN_N = v_BN_N = 0: {f['dT_rot_still']:.1e} / "
                   f"{f['dH_rot_still']:.1e}; B's translation changes them by up to "
                   f"{f['dT_translation']:.1e} / {f['dH_translation']:.1e} of the value"
-                  + (" -- a diagnostic floor (rhs._fill_outputs: v_B . X_N, r_B x X_N with "
+                  + (" -- a diagnostic floor (effectors/hub.outputs: v_B . X_N, r_B x X_N with "
                      "X_N a difference that is 0 without flow), not integration error"
                      if floor_seen else " (none: exact without flow)")]
     lines += [""] + headline(case, rows, floor)
     if "rhs_cost" in p_meta:
         c = p_meta["rhs_cost"]
-        lines += ["", "one RHS evaluation of the GPS case (rhs.dynamics): "
+        lines += ["", "one RHS evaluation of the GPS case (dynamics.dynamics): "
                   f"{c['numba_loop'] * 1e6:.2f} us inside numba (jitted loop, N = 50000, best of "
                   "20); from Python: "
                   f"{c['python_rhs'] * 1e6:.2f} us (jitted rhs wrapper), "

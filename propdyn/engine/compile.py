@@ -10,14 +10,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from propdyn.engine.effectors.tank_models import MODEL_NAMES
+from propdyn.engine.effectors.hub import O as HUB_OUT
+from propdyn.engine.formulas import G0, TANK_GEOMETRY, TANK_MODELS
 from propdyn.engine.flight_software import FlightSoftwareSpec, compile_flight_software
 from propdyn.engine.integrate import IntegratorSettings, outputs
 from propdyn.engine.model import (
-    G0, GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, MASS_MODELS, KernelModel, Segment, StateLayout,
-    nozzle_disc_moment,
+    GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, MASS_MODELS, GravityParams, HubParams, KernelModel,
+    PendulumParams, Segment, StateLayout, TankParams, ThrusterParams, nozzle_disc_moment,
 )
-from propdyn.engine.rhs import output_size
 from propdyn.engine.orbits import Elements, elements_to_rv
 from propdyn.engine.schedule import Burn, ValveSwitch
 
@@ -51,61 +51,61 @@ def _mat(v) -> np.ndarray:
     return np.asarray(v, dtype=float).reshape(3, 3)
 
 
-def _gravity(env) -> tuple[int, float, float, float]:
+def _gravity(env) -> GravityParams:
     """The schema fills mu and radius from the body's table (schema.CENTRAL_BODIES) unless
     the scenario overrides them; J2 is on only when given."""
-    if env is None or env.central_body == "none":
-        return GRAVITY_NONE, 0.0, 0.0, 1.0
-    mu, radius = float(env.mu), float(env.radius)
-    j2 = float(env.j2 or 0.0)
-    return (GRAVITY_J2 if j2 != 0.0 else GRAVITY_POINT), mu, j2, radius
+    if env.central_body == "none":
+        return GravityParams(GRAVITY_NONE, 0.0, 0.0, 1.0)
+    j2 = float(env.j2)
+    return GravityParams(GRAVITY_J2 if j2 != 0.0 else GRAVITY_POINT, float(env.mu), j2,
+                         float(env.radius))
 
 
 def _initial_translation(initial, mu: float) -> tuple[np.ndarray, np.ndarray]:
-    orbit = getattr(initial, "orbit", None) if initial is not None else None
+    orbit = initial.orbit
     if orbit is None:
         return np.zeros(3), np.zeros(3)
-    if getattr(orbit, "r_BN_N", None) is not None:
+    if orbit.r_BN_N is not None:
         return _vec(orbit.r_BN_N), _vec(orbit.v_BN_N)
     el = Elements(orbit.a, orbit.e, np.radians(orbit.i_deg), np.radians(orbit.raan_deg),
                   np.radians(orbit.argp_deg), np.radians(orbit.nu_deg))
     return elements_to_rv(el, mu)
 
 
-def _tank_arrays(tanks):
+def _tanks(tanks, pend: PendulumParams) -> TankParams:
+    """`rigid_share`: the share of a tank's propellant its pendulums do not carry."""
     n = len(tanks)
-    model = np.zeros(n, dtype=np.int64)
-    params = np.zeros((n, 4))
-    r_TB = np.zeros((n, 3))
-    dcm = np.zeros((n, 3, 3))
-    for i, t in enumerate(tanks):
-        model[i] = MODEL_NAMES.index(t.model)
-        params[i] = [getattr(t, "radius", None) or 0.0, getattr(t, "half_height", None) or 0.0,
-                     getattr(t, "density", None) or 0.0, 0.0]
-        r_TB[i] = _vec(t.r_TB_B)
-        dcm[i] = _mat(t.dcm_TB) if getattr(t, "dcm_TB", None) is not None else np.eye(3)
-    return model, params, r_TB, dcm
+    rigid_share = np.ones(n)
+    for k in range(pend.n):
+        if pend.tank[k] >= 0:
+            rigid_share[pend.tank[k]] -= pend.share[k]
+    geometry = np.zeros((n, len(TANK_GEOMETRY)))
+    for i, t in enumerate(tanks):  # each model has only the geometry it reads
+        given = t.model_dump(include=set(TANK_GEOMETRY))
+        geometry[i] = [float(given.get(name, 0.0)) for name in TANK_GEOMETRY]
+    return TankParams(
+        n=n, model=np.array([TANK_MODELS.index(t.model) for t in tanks], dtype=np.int64),
+        geometry=geometry, r_TB_B=np.array([_vec(t.r_TB_B) for t in tanks]).reshape(n, 3),
+        dcm_TB=np.array([_mat(t.dcm_TB) for t in tanks]).reshape(n, 3, 3),
+        rigid_share=rigid_share)
 
 
-def _thruster_arrays(thrusters):
+def _thrusters(thrusters) -> tuple[ThrusterParams, np.ndarray]:
     n = len(thrusters)
-    r = np.zeros((n, 3))
-    e = np.zeros((n, 3))
-    max_flow = np.zeros(n)
-    c = np.zeros(n)
-    J = np.zeros((n, 3, 3))
-    ramp = np.zeros(n)
-    for j, th in enumerate(thrusters):
-        r[j] = _vec(th.r_NB_B)
-        e[j] = _vec(th.exhaust_B) / np.linalg.norm(_vec(th.exhaust_B))
-        c[j] = th.isp * G0
-        max_flow[j] = th.thrust / c[j]  # eq. 27: T = Isp g0 |mdot|
-        J[j] = nozzle_disc_moment(e[j], th.exit_radius)
-        ramp[j] = float(getattr(th, "ramp_time", 0.0) or 0.0) if th.model == "ramping" else 0.0
-    return r, e, max_flow, c, J, ramp
+    e = np.array([_vec(th.exhaust_B) / np.linalg.norm(_vec(th.exhaust_B)) for th in thrusters]
+                 ).reshape(n, 3)
+    c = np.array([th.isp * G0 for th in thrusters])
+    params = ThrusterParams(
+        n=n, r_NB_B=np.array([_vec(th.r_NB_B) for th in thrusters]).reshape(n, 3),
+        exhaust_B=e, max_flow=np.array([th.max_mass_flow for th in thrusters]),  # eq. 27
+        exhaust_speed=c,
+        disc_J_B=np.array([nozzle_disc_moment(e[j], th.exit_radius)
+                           for j, th in enumerate(thrusters)]).reshape(n, 3, 3))
+    ramp = np.array([float(th.ramp_time) if th.model == "ramping" else 0.0 for th in thrusters])
+    return params, ramp
 
 
-def _pendulum_arrays(pendulums, tanks) -> dict:
+def _pendulums(pendulums, tanks) -> PendulumParams:
     """A pendulum with `tank` carries a fixed share of that tank's propellant (its mass over
     the tank's initial mass) and drains with it; the rest of the tank is its rigid part."""
     tank_index = {t.name: i for i, t in enumerate(tanks)}
@@ -114,12 +114,12 @@ def _pendulum_arrays(pendulums, tanks) -> dict:
                      dtype=np.int64)
     share = np.array([p.mass / tanks[o].mass if o >= 0 else 0.0
                       for p, o in zip(pendulums, owner)])
-    return dict(
-        pend_mass=np.array([float(p.mass) for p in pendulums]),
-        pend_length=np.array([float(p.length) for p in pendulums]),
-        pend_d_B=np.array([_vec(p.r_TB_B) for p in pendulums]).reshape(n, 3),
-        pend_damping_B=np.array([_mat(p.damping) for p in pendulums]).reshape(n, 3, 3),
-        pend_tank=owner, pend_share=share.reshape(n))
+    return PendulumParams(
+        n=n, mass=np.array([float(p.mass) for p in pendulums]),
+        length=np.array([float(p.length) for p in pendulums]),
+        d_B=np.array([_vec(p.r_TB_B) for p in pendulums]).reshape(n, 3),
+        damping_B=np.array([_mat(p.damping) for p in pendulums]).reshape(n, 3, 3),
+        tank=owner, share=share.reshape(n))
 
 
 def _pendulum_frames(pendulums) -> np.ndarray:
@@ -138,22 +138,21 @@ def _mixing_column(feed: dict, tank_names: list[str]) -> np.ndarray:
 def _integrator_settings(sim) -> IntegratorSettings:
     """`step` is the RK4 step; given with an adaptive integrator it caps its step
     (scenario-format.md)."""
-    step = getattr(sim, "step", None)
-    given = "step" in getattr(sim, "model_fields_set", set()) and step is not None
+    given = "step" in sim.model_fields_set and sim.step is not None
     adaptive = sim.integrator != "rk4"
     return IntegratorSettings(
         method=sim.integrator, rtol=float(sim.rtol), atol=float(sim.atol),
-        step=float(step) if step is not None else 0.1,
-        max_step=float(step) if (adaptive and given) else np.inf)
+        step=float(sim.step) if sim.step is not None else 0.1,
+        max_step=float(sim.step) if (adaptive and given) else np.inf)
 
 
 def _initial_centre_of_mass(kernel: KernelModel, x0: np.ndarray, pend_P0_B) -> np.ndarray:
     """r_CB_B at t = 0, from the kernel's own mass properties."""
-    n = kernel.n_thr
-    seg = Segment(0.0, np.zeros(n), np.zeros(n), np.zeros((kernel.n_tank, n)), pend_P0_B,
+    n = kernel.thrusters.n
+    seg = Segment(0.0, np.zeros(n), np.zeros(n), np.zeros((kernel.tanks.n, n)), pend_P0_B,
                   np.zeros(3), np.zeros(3))
-    size = output_size(kernel.n_tank, n, kernel.n_pend)
-    return outputs(0.0, x0, kernel, seg, size)[19:22].copy()  # hub/r_CB_B
+    row = outputs(0.0, x0, kernel, seg, kernel.at.n_out)
+    return row[HUB_OUT.r_CB_B:HUB_OUT.r_CB_B + 3].copy()
 
 
 def _flight_software_extras(spec: FlightSoftwareSpec | None) -> dict:
@@ -172,62 +171,53 @@ def _flight_software_extras(spec: FlightSoftwareSpec | None) -> dict:
 
 def compile_model(scenario, source: str | None = None) -> CompiledModel:
     """`source` names the file in errors found here (default: the scenario's name)."""
-    tanks = list(getattr(scenario, "tank", None) or [])
-    thrusters = list(getattr(scenario, "thruster", None) or [])
-    pendulums = list(getattr(scenario, "pendulum", None) or [])
+    tanks, thrusters, pendulums = scenario.tank, scenario.thruster, scenario.pendulum
     tank_names = [t.name for t in tanks]
     thr_names = [t.name for t in thrusters]
-    layout = StateLayout(len(tanks), len(pendulums), len(thrusters))
+    layout = StateLayout(tank_names, [p.name for p in pendulums], thr_names)
 
-    g_model, mu, j2, r_eq = _gravity(getattr(scenario, "environment", None))
-    tank_model, tank_params, r_TB, dcm_TB = _tank_arrays(tanks)
-    r_N, e_N, max_flow, c_exh, J_disc, ramp = _thruster_arrays(thrusters)
+    grav = _gravity(scenario.environment)
+    thr, ramp = _thrusters(thrusters)
     A0 = np.zeros((len(tanks), len(thrusters)))
     for j, th in enumerate(thrusters):
         A0[:, j] = _mixing_column(th.feed, tank_names)
 
     sim = scenario.simulation
     hub = scenario.hub
+    pend = _pendulums(pendulums, tanks)
     kernel = KernelModel(
-        hub_mass=float(hub.mass), r_BcB_B=_vec(hub.r_BcB_B), I_hub_Bc_B=_mat(hub.inertia_Bc_B),
-        gravity_model=g_model, mu=mu, j2=j2, r_eq=r_eq,
-        n_tank=len(tanks), tank_model=tank_model, tank_params=tank_params, tank_r_TB_B=r_TB,
-        tank_dcm_TB=dcm_TB,
-        n_thr=len(thrusters), thr_r_NB_B=r_N, thr_exhaust_B=e_N, thr_max_flow=max_flow,
-        thr_exhaust_speed=c_exh, thr_disc_J_B=J_disc,
-        n_pend=len(pendulums), **_pendulum_arrays(pendulums, tanks),
-        mass_model=MASS_MODELS[getattr(sim, "mass_model", "full")],
-        i_tank=layout.i_tank, i_pend=layout.i_pend, i_exh=layout.i_exh, n_state=layout.n_state,
-    )
+        hub=HubParams(float(hub.mass), _vec(hub.r_BcB_B), _mat(hub.inertia_Bc_B)),
+        gravity=grav, tanks=_tanks(tanks, pend), thrusters=thr, pendulums=pend,
+        mass_model=MASS_MODELS[sim.mass_model],
+        at=layout.offsets())
 
-    initial = getattr(scenario, "initial", None)
-    r0, v0 = _initial_translation(initial, mu)
-    att = getattr(initial, "attitude", None) if initial is not None else None
+    initial = scenario.initial
+    r0, v0 = _initial_translation(initial, grav.mu)
+    att = initial.attitude
     x0 = np.zeros(layout.n_state)
     x0[layout.R] = r0
     x0[layout.V] = v0
-    x0[layout.SIGMA] = _vec(att.sigma_BN) if att is not None else 0.0
-    x0[layout.OMEGA] = _vec(att.omega_BN_B) if att is not None else 0.0
+    x0[layout.SIGMA] = _vec(att.sigma_BN)
+    x0[layout.OMEGA] = _vec(att.omega_BN_B)
     x0[layout.tanks] = [float(t.mass) for t in tanks]
     for k, p in enumerate(pendulums):
         x0[layout.pendulum(k)] = [p.phi, p.theta, p.phi_dot, p.theta_dot]
 
     burns = [Burn(thr_names.index(b.thruster), float(b.start), float(b.duration),
-                  float(getattr(b, "throttle", 1.0))) for b in (getattr(scenario, "burn", None) or [])]
+                  float(b.throttle)) for b in scenario.burn]
     valves = [ValveSwitch(float(v.time), thr_names.index(v.thruster),
-                          _mixing_column(v.feed, tank_names))
-              for v in (getattr(scenario, "valve", None) or [])]
+                          _mixing_column(v.feed, tank_names)) for v in scenario.valve]
     settings = _integrator_settings(sim)
-    label = source or f"scenario {getattr(scenario, 'name', '')!r}"
+    label = source or f"scenario {scenario.name!r}"
     pend_P0_B = _pendulum_frames(pendulums)
-    has_control = getattr(scenario, "control", None) is not None
+    has_control = scenario.control is not None
     r_CB_B0 = _initial_centre_of_mass(kernel, x0, pend_P0_B) if has_control else np.zeros(3)
     flight = compile_flight_software(scenario, kernel, thr_names, ramp, r_CB_B0, label)
     return CompiledModel(
         kernel=kernel, layout=layout, x0=x0, settings=settings, duration=float(sim.duration),
         output_interval=float(sim.output_interval), tank_names=tuple(tank_names),
         thruster_names=tuple(thr_names), pendulum_names=tuple(p.name for p in pendulums), A0=A0,
-        burns=burns, valves=valves, ramp_times=ramp, pend_P0_B=pend_P0_B, name=getattr(scenario, "name", ""),
-        description=getattr(scenario, "description", "") or "",
+        burns=burns, valves=valves, ramp_times=ramp, pend_P0_B=pend_P0_B, name=scenario.name,
+        description=scenario.description,
         extras=_flight_software_extras(flight), flight_software=flight,
     )

@@ -16,7 +16,11 @@ Inside the loop:
   which the derivative at the new point is recomputed (the first-same-as-last stage would
   be stale);
 - when the buffer cannot take the samples of a further step the loop stops exactly on the
-  last sample that fits and returns; the caller flushes and calls again with the state.
+  last sample that fits and returns; the caller flushes and calls again with the state;
+- every call returns after a bounded amount of work (`max_evals` RHS evaluations, status
+  PAUSED), so that Python regains control often enough to honour a stop request
+  (run_control) however long the segment; DOP853 resumes with its step size.
+- a step size below MIN_RELATIVE_STEP * |t| (or 10 ulp of t) is a collapse: STEP_TOO_SMALL.
 """
 
 from __future__ import annotations
@@ -25,8 +29,10 @@ import numpy as np
 from numba import njit
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
-from propdyn.engine.effectors.pendulums import frame_switch
-from propdyn.engine.rhs import dynamics
+from propdyn.engine.dynamics import dynamics
+from propdyn.engine.effectors.hub import short_attitude
+from propdyn.engine.effectors.pendulums import switch_frames
+from propdyn.engine.integrate import shadow_if_long
 
 N_STAGES = _dop.N_STAGES
 N_STAGES_EXTENDED = _dop.N_STAGES_EXTENDED
@@ -40,8 +46,10 @@ D_ = np.ascontiguousarray(_dop.D)
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 ERROR_EXPONENT = -1.0 / (7 + 1)  # DOP853's error estimator is of order 7
 
+MIN_RELATIVE_STEP = 1e-12  # a step below this fraction of t has collapsed
+
 # status codes returned to the caller
-REACHED_END, BUFFER_FULL, STEP_TOO_SMALL, NOT_FINITE = 0, 1, 2, 3
+REACHED_END, BUFFER_FULL, STEP_TOO_SMALL, NOT_FINITE, PAUSED = 0, 1, 2, 3, 4
 # counters: rhs evaluations, accepted steps, rejected steps, MRP switches, pendulum switches
 N_COUNTERS = 5
 
@@ -58,9 +66,7 @@ def _sample_row(t, y, m, seg, row):
     """Diagnostics at a sample; sigma reported on the short set."""
     ydot = np.empty_like(y)
     dynamics(t, y, m, seg, ydot, row, True)
-    s2 = row[6] * row[6] + row[7] * row[7] + row[8] * row[8]
-    if s2 > 1.0:
-        row[6:9] = -row[6:9] / s2
+    short_attitude(row)
 
 
 @njit(cache=True)
@@ -74,7 +80,7 @@ def initial_step(t0, y0, f0, t_bound, max_step, rtol, atol, m, seg, counters):
     interval = abs(t_bound - t0)
     if interval == 0.0:
         return 0.0
-    n = m.i_exh  # dynamic states only, as in _error_norm
+    n = m.at.i_exh  # dynamic states only, as in _error_norm
     scale = atol + np.abs(y0[:n]) * rtol
     d0 = _rms(y0[:n] / scale)
     d1 = _rms(f0[:n] / scale)
@@ -93,19 +99,13 @@ def initial_step(t0, y0, f0, t_bound, max_step, rtol, atol, m, seg, counters):
 @njit(cache=True)
 def _apply_coordinate_switches(y, m, seg, switch_limit, counters):
     switched = False
-    s2 = y[6] * y[6] + y[7] * y[7] + y[8] * y[8]
-    if s2 > 1.0:  # eq. 66: same attitude, short set
-        y[6:9] = -y[6:9] / s2
+    if shadow_if_long(y):  # eq. 66: same attitude, short set
         counters[3] += 1
         switched = True
-    for k in range(m.n_pend):
-        o = m.i_pend + 4 * k
-        if abs(y[o + 1]) > switch_limit:  # seed 002 eqs. 73-74
-            new_P, new_y4 = frame_switch(y[o:o + 4].copy(), m.pend_length[k], seg.pend_P_B[k])
-            seg.pend_P_B[k] = new_P
-            y[o:o + 4] = new_y4
-            counters[4] += 1
-            switched = True
+    n = switch_frames(y, m, seg, switch_limit)  # seed 002 eqs. 73-74
+    if n:
+        counters[4] += n
+        switched = True
     return switched
 
 
@@ -191,12 +191,14 @@ def _error_norm(K, h, scale, n):
 
 @njit(cache=True)
 def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples, k,
-                   buffer, n_rows, sample_times, switch_limit, counters):
+                   buffer, n_rows, sample_times, switch_limit, counters, max_evals=0):
     """Advance from t to t_end; samples[k:] are the sample times still to take.
 
     Rows go to buffer[n_rows:], their times to sample_times. Returns
-    (status, t, y, f, h_abs, k, n_rows). Pass f = empty and h_abs <= 0 to start afresh."""
+    (status, t, y, f, h_abs, k, n_rows). Pass f = empty and h_abs <= 0 to start afresh.
+    With max_evals > 0, returns PAUSED (resume with f and h_abs) after that much work."""
     n_buf = buffer.shape[0]
+    evals0 = counters[0]
     if f.size == 0:
         f = _f(t, y, m, seg, np.empty(0))
         counters[0] += 1
@@ -204,6 +206,8 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
         h_abs = initial_step(t, y, f, t_end, max_step, rtol, atol, m, seg, counters)
     K = np.empty((N_STAGES_EXTENDED, y.size))
     while t < t_end:
+        if max_evals > 0 and counters[0] - evals0 >= max_evals:
+            return PAUSED, t, y, f, h_abs, k, n_rows
         # stop exactly on the last sample the buffer can take, if that comes first
         free = n_buf - n_rows
         if free == 0:
@@ -212,7 +216,7 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
         last_fit = k + free - 1
         if last_fit < samples.size and samples[last_fit] < t_end:
             t_bound = samples[last_fit]
-        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+        min_step = max(10.0 * abs(np.nextafter(t, np.inf) - t), MIN_RELATIVE_STEP * abs(t))
         h_abs = min(max(h_abs, min_step), max_step)
         rejected = False
         while True:
@@ -227,7 +231,7 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
             h_abs = abs(h)
             y_new, f_new = _rk_step(t, y, f, h, K, m, seg, counters)
             scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
-            err = _error_norm(K, h, scale, m.i_exh)
+            err = _error_norm(K, h, scale, m.at.i_exh)
             if not np.isfinite(err):
                 return NOT_FINITE, t, y, f, h_abs, k, n_rows
             if err < 1.0:
@@ -273,10 +277,14 @@ def _rk4_step(t, y, h, m, seg):
 
 @njit(cache=True)
 def rk4_segment(t, y, t_end, step, m, seg, samples, k, buffer, n_rows, sample_times,
-                switch_limit, counters):
+                switch_limit, counters, max_evals=0, carry=None):
     """Fixed RK4 steps that land on every sample time and on t_end (between two stops, equal
-    steps no longer than `step`). Returns (status, t, y, k, n_rows)."""
+    steps no longer than `step`). Returns (status, t, y, k, n_rows). With max_evals > 0 it
+    returns PAUSED after about that much work, at the end of a step; `carry` (3,) then holds
+    the stretch being stepped (its start, its number of steps, the steps done) so that the
+    resumed run takes exactly the steps of an uninterrupted one."""
     n_buf = buffer.shape[0]
+    evals0 = counters[0]
     while t < t_end:
         stop = t_end
         is_sample = False
@@ -285,15 +293,24 @@ def rk4_segment(t, y, t_end, step, m, seg, samples, k, buffer, n_rows, sample_ti
             is_sample = True
         if is_sample and n_rows >= n_buf:
             return BUFFER_FULL, t, y, k, n_rows
-        n_sub = max(int(np.ceil((stop - t) / step - 1e-9)), 1)
-        h = (stop - t) / n_sub
-        t0 = t
-        for s in range(n_sub):
+        t0, n_sub, done = t, max(int(np.ceil((stop - t) / step - 1e-9)), 1), 0
+        if carry is not None and carry[1] > 0:  # resuming a stretch
+            t0, n_sub, done = carry[0], int(carry[1]), int(carry[2])
+        h = (stop - t0) / n_sub
+        for s in range(done, n_sub):
+            if max_evals > 0 and s > done and counters[0] - evals0 >= max_evals:
+                if carry is not None:
+                    carry[0], carry[1], carry[2] = t0, n_sub, s
+                    if not np.all(np.isfinite(y)):
+                        return NOT_FINITE, t, y, k, n_rows
+                    return PAUSED, t, y, k, n_rows
             y = _rk4_step(t, y, h, m, seg)
             counters[0] += 4
             counters[1] += 1
             t = stop if s == n_sub - 1 else t0 + (s + 1) * h
             _apply_coordinate_switches(y, m, seg, switch_limit, counters)
+        if carry is not None:
+            carry[1] = 0.0
         if not np.all(np.isfinite(y)):
             return NOT_FINITE, t, y, k, n_rows
         if is_sample:
@@ -301,4 +318,6 @@ def rk4_segment(t, y, t_end, step, m, seg, samples, k, buffer, n_rows, sample_ti
             sample_times[n_rows] = t
             n_rows += 1
             k += 1
+        if max_evals > 0 and counters[0] - evals0 >= max_evals and t < t_end:
+            return PAUSED, t, y, k, n_rows
     return REACHED_END, t, y, k, n_rows

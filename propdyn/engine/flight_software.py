@@ -58,6 +58,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from propdyn.engine.effectors.hub import O, X
 from propdyn.engine.gnc.feedback import mrp_feedback, tracking_errors
 from propdyn.engine.gnc.force_mapping import ThrusterForceMapping, uncontrollable_axes
 from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_to_dcm
@@ -65,18 +66,21 @@ from propdyn.engine.gnc.references import (
     constant_spin, fixed_direction, hill_frame, inertial_hold, rotation_dcm, velocity_aligned,
 )
 from propdyn.engine.integrate import outputs
+from propdyn.engine.layout import Field
 from propdyn.scenarios.errors import Problem, ScenarioError
 
 PRESCRIBED_PERIOD = 1.0  # [s] attitude resets of prescribed pointing
 PRESCRIBED_MIN_RESETS = 100  # at least this many resets per pointed burn
 DETUMBLE_RATE = math.radians(0.1)  # [rad/s] |omega_BN| of a de-tumbled spacecraft
 
-CONTROL_SERIES = (  # (name, shape, units, description), in the order of `held_row`
-    ("control/sigma_BR", (3,), "-", "MRP attitude error of B relative to the reference R (held)"),
-    ("control/omega_BR_B", (3,), "rad/s", "rate error omega_BN - omega_RN, body frame (held)"),
-    ("control/torque_B", (3,), "N m", "commanded control torque (eq. 63, limited), body frame"),
-    ("control/torque_mapped_B", (3,), "N m",
-     "torque about C(0) of the thrusts commanded (after saturation), body frame"),
+CONTROL_SERIES = (  # appended to every row of a run with [control], in the order of `held_row`
+    Field("control/sigma_BR", (3,), "-",
+          "MRP attitude error of B relative to the reference R (held)"),
+    Field("control/omega_BR_B", (3,), "rad/s",
+          "rate error omega_BN - omega_RN, body frame (held)"),
+    Field("control/torque_B", (3,), "N m", "commanded control torque (eq. 63, limited), body frame"),
+    Field("control/torque_mapped_B", (3,), "N m",
+          "torque about C(0) of the thrusts commanded (after saturation), body frame"),
 )
 
 
@@ -146,7 +150,7 @@ def compile_flight_software(scenario, kernel, thruster_names, ramp_times, r_CB_B
 
 
 def _pointing(burn, j, kernel, ramp_times) -> Pointing:
-    RP = thrust_alignment(-kernel.thr_exhaust_B[j])
+    RP = thrust_alignment(-kernel.thrusters.exhaust_B[j])
     sigma_PN = None
     if burn.direction_N is not None:
         sigma_PN = fixed_direction(np.asarray(burn.direction_N, dtype=float))[0]
@@ -156,11 +160,11 @@ def _pointing(burn, j, kernel, ramp_times) -> Pointing:
 
 def _control_law(control, kernel, names, ramp_times, r_CB_B0, source) -> ControlLaw:
     idx = np.array([names.index(n) for n in control.thrusters], dtype=np.int64)
-    max_thrust = kernel.thr_max_flow[idx] * kernel.thr_exhaust_speed[idx]
+    max_thrust = kernel.thrusters.max_flow[idx] * kernel.thrusters.exhaust_speed[idx]
     mapping = None
     if len(idx):
-        r = kernel.thr_r_NB_B[idx] - r_CB_B0
-        g = -kernel.thr_exhaust_B[idx]
+        r = kernel.thrusters.r_NB_B[idx] - r_CB_B0
+        g = -kernel.thrusters.exhaust_B[idx]
         _check_torque_axes(r, g, list(control.thrusters), source)
         mapping = ThrusterForceMapping(r, g, max_thrust)
     omega = None if control.omega_RN_N is None else np.asarray(control.omega_RN_N, dtype=float)
@@ -253,7 +257,7 @@ class FlightSoftware:
 
     def __init__(self, model):
         self.spec: FlightSoftwareSpec | None = getattr(model, "flight_software", None)
-        self.n_thr = model.kernel.n_thr
+        self.n_thr = model.kernel.thrusters.n
         self.duration = model.duration
         self.law = self.spec.law if self.spec else None
         self.ticks = self._tick_times()
@@ -306,7 +310,7 @@ class FlightSoftware:
             self.i_tick += 1
         pointing = self._active_pointing(t)
         a_N = acceleration(x) if _needs_acceleration(self.law, pointing) else None
-        r_N, v_N = x[0:3], x[3:6]
+        r_N, v_N = x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3]
         if pointing is not None:
             sigma_RN, omega_RN_N = pointing_reference(pointing, r_N, v_N, a_N)
         elif self.law is not None:
@@ -326,14 +330,16 @@ class FlightSoftware:
 
     def _prescribe(self, x, sigma_RN, omega_RN_N) -> np.ndarray:
         x = x.copy()
-        x[6:9] = sigma_RN
-        x[9:12] = mrp_to_dcm(sigma_RN) @ omega_RN_N  # B = R: [BN] = [RN]
+        x[X.sigma_BN:X.sigma_BN + 3] = sigma_RN
+        x[X.omega_BN_B:X.omega_BN_B + 3] = mrp_to_dcm(sigma_RN) @ omega_RN_N  # B = R: [BN] = [RN]
         self.resets += 1
         return x
 
     def _control(self, t, x, sigma_RN, omega_RN_N) -> None:
         law = self.law
-        self.sigma_BR, self.omega_BR_B = tracking_errors(x[6:9], x[9:12], sigma_RN, omega_RN_N)
+        self.sigma_BR, self.omega_BR_B = tracking_errors(x[X.sigma_BN:X.sigma_BN + 3],
+                                                        x[X.omega_BN_B:X.omega_BN_B + 3],
+                                                        sigma_RN, omega_RN_N)
         u = mrp_feedback(self.sigma_BR, self.omega_BR_B, law.K, law.P, law.max_torque)
         self.torque_B = u
         if law.mapping is None:
@@ -437,7 +443,7 @@ class HeldOutputWriter:
             times, rows = times[:-1], rows[:-1]
         if not len(times):
             return
-        self.fsw.observe(times, rows[:, 9:12])
+        self.fsw.observe(times, rows[:, O.omega_BN_B:O.omega_BN_B + 3])
         held = self.fsw.held_row()
         if len(held):
             rows = np.hstack([rows, np.broadcast_to(held, (len(rows), len(held)))])

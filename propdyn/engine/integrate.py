@@ -18,7 +18,9 @@ import numpy as np
 from numba import njit
 from scipy.integrate import DOP853, RK45
 
-from propdyn.engine.rhs import dynamics
+from propdyn import run_control
+from propdyn.engine.dynamics import dynamics
+from propdyn.engine.effectors.hub import short_attitude, X
 
 STEPPERS = {"dop853": DOP853, "rk45": RK45}
 # RHS evaluations per attempted step and per dense-output call of scipy's steppers
@@ -54,18 +56,17 @@ def outputs(t, x, m, seg, n_out):
     xdot = np.empty_like(x)
     out = np.empty(n_out)
     dynamics(t, x, m, seg, xdot, out, True)
-    s2 = out[6] * out[6] + out[7] * out[7] + out[8] * out[8]
-    if s2 > 1.0:  # a sample inside a step may see the long set: report the short one
-        out[6:9] = -out[6:9] / s2
+    short_attitude(out)  # a sample inside a step may see the long set: report the short one
     return out
 
 
 @njit(cache=True)
 def shadow_if_long(x):
     """Switch sigma_BN to its shadow set when |sigma| > 1 (eq. 66): same attitude."""
-    s2 = x[6] * x[6] + x[7] * x[7] + x[8] * x[8]
+    o = X.sigma_BN
+    s2 = x[o] * x[o] + x[o + 1] * x[o + 1] + x[o + 2] * x[o + 2]
     if s2 > 1.0:
-        x[6:9] = -x[6:9] / s2
+        x[o:o + 3] = -x[o:o + 3] / s2
         return True
     return False
 
@@ -88,6 +89,7 @@ def advance_adaptive(
     k = int(np.searchsorted(sample_times, t0, side="right"))
     steps = 0
     while stepper.status == "running":
+        run_control.check()  # a stop request ends the run between two steps
         message = stepper.step()
         if stepper.status == "failed":
             raise RuntimeError(f"integrator failed at t = {stepper.t:.9g} s: {message}")

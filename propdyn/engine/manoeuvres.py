@@ -41,8 +41,10 @@ CIRCULAR_END_E = 0.05
 
 def spacecraft_mass(kernel, x: np.ndarray) -> float:
     """Hub + tanks (their pendulums included) + pendulums that belong to no tank."""
-    free = sum(kernel.pend_mass[k] for k in range(kernel.n_pend) if kernel.pend_tank[k] < 0)
-    return kernel.hub_mass + float(np.sum(x[kernel.i_tank:kernel.i_tank + kernel.n_tank])) + free
+    pend = kernel.pendulums
+    free = sum(pend.mass[k] for k in range(pend.n) if pend.tank[k] < 0)
+    tanks = x[kernel.at.i_tank:kernel.at.i_tank + kernel.tanks.n]
+    return kernel.hub.mass + float(np.sum(tanks)) + free
 
 
 class _Snapshot:
@@ -51,7 +53,7 @@ class _Snapshot:
         self.mass = spacecraft_mass(model.kernel, x)
         self.expelled = x[layout.thruster_mass].copy()
         self.delta_v = x[layout.thruster_dv].copy()
-        self.h_N = np.cross(x[0:3], x[3:6])
+        self.h_N = np.cross(x[layout.R], x[layout.V])
 
 
 class BurnLedger:
@@ -79,7 +81,7 @@ class BurnLedger:
         for i in range(len(self.windows)):
             out.update(self._burn_figures(i))
         out.update(self._thruster_groups())
-        if first_row is not None and self.model.kernel.gravity_model != GRAVITY_NONE:
+        if first_row is not None and self.model.kernel.gravity.model != GRAVITY_NONE:
             orbit = _OrbitEnds(self.model, first_row, last_row, index)
             out.update(orbit.final_elements())
             out.update(self._transfer_figures(orbit, out))
@@ -91,13 +93,13 @@ class BurnLedger:
             return {}
         j = self.model.burns[i].thruster
         dv = float(b.delta_v[j] - a.delta_v[j])
-        c = float(self.model.kernel.thr_exhaust_speed[j])
+        c = float(self.model.kernel.thrusters.exhaust_speed[j])
         out = {f"burn_{i}_delta_v": dv,
                f"burn_{i}_propellant": float(b.expelled[j] - a.expelled[j]),
                f"burn_{i}_propellant_all_thrusters": float(np.sum(b.expelled - a.expelled)),
                f"burn_{i}_start_mass": a.mass,
                f"burn_{i}_tsiolkovsky_propellant": a.mass * -math.expm1(-dv / c)}
-        if self.model.kernel.gravity_model != GRAVITY_NONE:
+        if self.model.kernel.gravity.model != GRAVITY_NONE:
             out[f"burn_{i}_plane_change_deg"] = math.degrees(_angle(a.h_N, b.h_N))
         return out
 
@@ -117,7 +119,7 @@ class BurnLedger:
             return {}
         if orbit.start.e >= CIRCULAR_START_E or orbit.end.e >= CIRCULAR_END_E:
             return {}
-        mu = self.model.kernel.mu
+        mu = self.model.kernel.gravity.mu
         total = _angle(orbit.h0, orbit.h1)
         first = min(math.radians(burns["burn_0_plane_change_deg"]), total)
         r1, r2 = orbit.start.a, orbit.end.a
@@ -129,7 +131,7 @@ class BurnLedger:
                "propellant_used_burns": burns["burn_0_propellant"] + burns["burn_1_propellant"]}
         j0, j1 = (b.thruster for b in self.model.burns)
         if j0 == j1:
-            c = float(self.model.kernel.thr_exhaust_speed[j0])
+            c = float(self.model.kernel.thrusters.exhaust_speed[j0])
             out["impulsive_propellant"] = orbit.mass0 * -math.expm1(-impulsive / c)
         return out
 
@@ -138,7 +140,7 @@ class _OrbitEnds:
     """Osculating elements of C at the first and last samples."""
 
     def __init__(self, model, first_row, last_row, index):
-        mu = model.kernel.mu
+        mu = model.kernel.gravity.mu
         get = lambda row, name: np.asarray(row[index[name]], dtype=float)  # noqa: E731
         r0, v0 = get(first_row, "hub/r_CN_N"), get(first_row, "hub/v_CN_N")
         r1, v1 = get(last_row, "hub/r_CN_N"), get(last_row, "hub/v_CN_N")

@@ -1,62 +1,71 @@
-"""The compiled model: everything the right-hand side needs, as plain arrays.
+"""The compiled model: everything the right-hand side needs, as named arrays per effector.
 
-`KernelModel` is what the jitted kernels receive (a NamedTuple of floats, ints and arrays,
-decided once at compile time, never changed). `Segment` is what stays constant between two
+`KernelModel` is what the jitted kernels receive: one NamedTuple of parameters per effector
+kind (`m.tanks.geometry`, `m.thrusters.max_flow`, ...), decided once at compile time, and
+`m.at`, the offsets of the declared layout. `Segment` is what stays constant between two
 discontinuities (throttles, effective [A], pendulum frames, held control commands).
-`StateLayout` says which slice of the flat state vector belongs to whom (docs/engine.md).
+`model_layout` composes the effectors' declared state blocks and output fields
+(layout.py): the one place the state vector and the diagnostics row are laid out.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-G0 = 9.80665  # standard gravity [m/s^2], every Isp relation (scenario-format.md)
+from propdyn.engine.effectors import hub, pendulums, tanks, thrusters
+from propdyn.engine.effectors.gravity import (  # noqa: F401 - re-exported
+    GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, GravityParams,
+)
+from propdyn.engine.effectors.hub import HubParams
+from propdyn.engine.effectors.pendulums import PendulumParams
+from propdyn.engine.effectors.tanks import TankParams
+from propdyn.engine.effectors.thrusters import ThrusterParams
+from propdyn.engine.formulas import G0  # noqa: F401 - re-exported
+from propdyn.engine.layout import Layout, Offsets
 
-GRAVITY_NONE, GRAVITY_POINT, GRAVITY_J2 = 0, 1, 2
 MASS_MODEL_FULL, MASS_MODEL_QUASI_STATIC = 0, 1
 MASS_MODELS = {"full": MASS_MODEL_FULL, "quasi-static": MASS_MODEL_QUASI_STATIC}
 
 
 class KernelModel(NamedTuple):
-    # hub
-    hub_mass: float
-    r_BcB_B: np.ndarray  # (3,)
-    I_hub_Bc_B: np.ndarray  # (3, 3) about the hub centre of mass
-    # gravity of the central body, evaluated at the spacecraft centre of mass C
-    gravity_model: int
-    mu: float
-    j2: float
-    r_eq: float
-    # tanks
-    n_tank: int
-    tank_model: np.ndarray  # (n,) int64, tank_models.CONSTANT_VOLUME...
-    tank_params: np.ndarray  # (n, 4) radius, half_height, density, 0
-    tank_r_TB_B: np.ndarray  # (n, 3) tank centre
-    tank_dcm_TB: np.ndarray  # (n, 3, 3) [TB]: v_T = [TB] v_B
-    # thrusters
-    n_thr: int
-    thr_r_NB_B: np.ndarray  # (n, 3) nozzle exit centre
-    thr_exhaust_B: np.ndarray  # (n, 3) unit exhaust direction (thrust acts opposite)
-    thr_max_flow: np.ndarray  # (n,) full-throttle outflow T / (Isp g0) [kg/s]
-    thr_exhaust_speed: np.ndarray  # (n,) Isp g0 [m/s]
-    thr_disc_J_B: np.ndarray  # (n, 3, 3) nozzle-disc second moment per unit mass (eq. 54)
-    # pendulums (slosh)
-    n_pend: int
-    pend_mass: np.ndarray  # (n,)
-    pend_length: np.ndarray  # (n,)
-    pend_d_B: np.ndarray  # (n, 3) pivot (tank centre) r_TB_B
-    pend_damping_B: np.ndarray  # (n, 3, 3)
-    pend_tank: np.ndarray  # (n,) int64 index of the tank it drains with, -1 if none
-    pend_share: np.ndarray  # (n,) share of its tank's propellant this pendulum carries
-    # switches and layout
+    hub: HubParams
+    gravity: GravityParams  # of the central body, evaluated at the centre of mass C
+    tanks: TankParams
+    thrusters: ThrusterParams
+    pendulums: PendulumParams
     mass_model: int
-    i_tank: int
-    i_pend: int
-    i_exh: int
-    n_state: int
+    at: Offsets  # where each block starts (model_layout)
+
+    # Python-side shorthands (the kernels read m.tanks.n, m.at.i_tank)
+    @property
+    def n_tank(self) -> int:
+        return self.tanks.n
+
+    @property
+    def n_thr(self) -> int:
+        return self.thrusters.n
+
+    @property
+    def n_pend(self) -> int:
+        return self.pendulums.n
+
+    @property
+    def i_tank(self) -> int:
+        return self.at.i_tank
+
+    @property
+    def i_pend(self) -> int:
+        return self.at.i_pend
+
+    @property
+    def i_exh(self) -> int:
+        return self.at.i_exh
+
+    @property
+    def n_state(self) -> int:
+        return self.at.n_state
 
 
 class Segment(NamedTuple):
@@ -69,55 +78,81 @@ class Segment(NamedTuple):
     force_B: np.ndarray  # (3,) ideal control force held over the segment
 
 
-@dataclass(frozen=True)
-class StateLayout:
-    n_tank: int
-    n_pend: int
-    n_thr: int
+class StateLayout(Layout):
+    """The layout of one model (layout.Layout) with the slices the Python side uses."""
 
-    R = slice(0, 3)
-    V = slice(3, 6)
-    SIGMA = slice(6, 9)
-    OMEGA = slice(9, 12)
+    def __init__(self, tank_names=(), pendulum_names=(), thruster_names=()):
+        tank_names, pendulum_names = tuple(tank_names), tuple(pendulum_names)
+        thruster_names = tuple(thruster_names)
+        super().__init__(
+            # the state vector: hub, tanks, pendulums, exhaust bookkeeping
+            state_order=[(hub.KIND, ("hub",)), (tanks.KIND, tank_names),
+                         (pendulums.KIND, pendulum_names), (thrusters.KIND, thruster_names)],
+            # the diagnostics row (and the result's series, in this order)
+            output_order=[(hub.KIND, ("hub",)), (tanks.KIND, tank_names),
+                          (thrusters.KIND, thruster_names), (pendulums.KIND, pendulum_names)])
+        self.n_tank, self.n_pend, self.n_thr = (len(tank_names), len(pendulum_names),
+                                                len(thruster_names))
+
+    def offsets(self) -> Offsets:
+        return Offsets(i_tank=self.i_tank, i_pend=self.i_pend, i_exh=self.i_exh,
+                       i_thr=self.state_start("thruster"), n_state=self.n_state,
+                       o_tank=self.output_start("tank"), o_thr=self.output_start("thruster"),
+                       o_pend=self.output_start("pendulum"), n_out=self.n_out)
+
+    def _hub(self, field: str) -> slice:
+        return self.state_slice("hub", 0, field)
+
+    @property
+    def R(self) -> slice:
+        return self._hub("r_BN_N")
+
+    @property
+    def V(self) -> slice:
+        return self._hub("v_BN_N")
+
+    @property
+    def SIGMA(self) -> slice:
+        return self._hub("sigma_BN")
+
+    @property
+    def OMEGA(self) -> slice:
+        return self._hub("omega_BN_B")
 
     @property
     def i_tank(self) -> int:
-        return 12
+        return self.state_start("tank")
 
     @property
     def i_pend(self) -> int:
-        return self.i_tank + self.n_tank
+        return self.state_start("pendulum")
 
     @property
     def i_exh(self) -> int:
-        return self.i_pend + 4 * self.n_pend
-
-    @property
-    def n_state(self) -> int:
-        return self.i_exh + 6 + 2 * self.n_thr
+        return self.shared_state_start("thruster")
 
     @property
     def tanks(self) -> slice:
-        return slice(self.i_tank, self.i_pend)
+        return self.field_slice("tank", "mass")
 
     def pendulum(self, k: int) -> slice:
-        return slice(self.i_pend + 4 * k, self.i_pend + 4 * k + 4)
+        return self.state_slice("pendulum", k)
 
     @property
     def exhaust_P(self) -> slice:
-        return slice(self.i_exh, self.i_exh + 3)
+        return self.field_slice("thruster", "P_exh_N")
 
     @property
     def exhaust_H(self) -> slice:
-        return slice(self.i_exh + 3, self.i_exh + 6)
+        return self.field_slice("thruster", "H_exh_N")
 
     @property
     def thruster_mass(self) -> slice:
-        return slice(self.i_exh + 6, self.i_exh + 6 + self.n_thr)
+        return self.field_slice("thruster", "propellant_used")
 
     @property
     def thruster_dv(self) -> slice:
-        return slice(self.i_exh + 6 + self.n_thr, self.i_exh + 6 + 2 * self.n_thr)
+        return self.field_slice("thruster", "delta_v")
 
 
 def nozzle_disc_moment(exhaust_B: np.ndarray, exit_radius: float) -> np.ndarray:

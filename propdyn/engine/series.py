@@ -1,6 +1,6 @@
 """Named output series (the result contract's HDF5 paths) from the kernel's flat vector.
 
-`series_layout` names every slice of the diagnostics vector filled by `rhs._fill_outputs`;
+`series_layout` names every slice of the diagnostics row, as the effectors declare them;
 `SeriesWriter` buffers samples, hands chunks to the sink and keeps the running figures for
 the summary (conservation errors, propellant used) without holding the run.
 """
@@ -12,79 +12,20 @@ import numpy as np
 from propdyn.engine.flight_software import CONTROL_SERIES
 from propdyn.engine.model import GRAVITY_NONE, GRAVITY_POINT
 from propdyn.engine.output import SeriesSpec, Sink
-from propdyn.engine.rhs import OUT_HUB, OUT_PER_PEND, OUT_PER_TANK, OUT_PER_THR
-
-_HUB = [  # (name, shape, units, description) in the kernel's order
-    ("hub/r_BN_N", (3,), "m", "position of body origin B from N, inertial frame"),
-    ("hub/v_BN_N", (3,), "m/s", "inertial velocity of B, inertial frame"),
-    ("hub/sigma_BN", (3,), "-", "MRP attitude of B relative to N (|sigma| <= 1)"),
-    ("hub/omega_BN_B", (3,), "rad/s", "angular velocity of B relative to N, body frame"),
-    ("hub/r_CN_N", (3,), "m", "spacecraft centre of mass C from N, inertial frame"),
-    ("hub/v_CN_N", (3,), "m/s", "inertial velocity of C"),
-    ("hub/mass", (), "kg", "whole spacecraft mass"),
-    ("hub/r_CB_B", (3,), "m", "centre of mass C from B, body frame"),
-    ("hub/inertia_C_B", (3, 3), "kg m^2", "whole spacecraft inertia about C, body frame"),
-    ("conserved/orbital_energy", (), "J", "1/2 m |v_C|^2 + m Phi(r_C)"),
-    ("conserved/rotational_energy", (), "J", "kinetic energy about C (seed 002 eq. 69)"),
-    ("conserved/orbital_angular_momentum_N", (3,), "kg m^2/s", "m r_C x v_C"),
-    ("conserved/rotational_angular_momentum_C_N", (3,), "kg m^2/s",
-     "angular momentum about C (seed 002 eq. 71), internal flow included"),
-    ("conserved/linear_momentum_N", (3,), "kg m/s",
-     "linear momentum of everything inside the spacecraft, internal flow included"),
-    ("conserved/angular_momentum_N", (3,), "kg m^2/s",
-     "angular momentum about N of everything inside the spacecraft"),
-    ("exhaust/linear_momentum_N", (3,), "kg m/s", "linear momentum carried away by the exhaust"),
-    ("exhaust/angular_momentum_N", (3,), "kg m^2/s",
-     "angular momentum about N carried away by the exhaust"),
-    ("hub/mass_rate", (), "kg/s", "rate of change of the spacecraft mass"),
-]
-_TANK = [
-    ("mass", (), "kg", "propellant mass"),
-    ("mass_rate", (), "kg/s", "rate of change of propellant mass (negative while feeding)"),
-    ("r_TcB_B", (3,), "m", "fuel centre of mass from B, body frame"),
-]
-_THRUSTER = [
-    ("thrust", (), "N", "thrust magnitude"),
-    ("mass_rate", (), "kg/s", "rate of change of spacecraft mass through this nozzle (<= 0)"),
-    ("propellant_used", (), "kg", "mass expelled by this nozzle since t = 0"),
-    ("delta_v", (), "m/s", "integral of thrust / spacecraft mass since t = 0"),
-]
-_PENDULUM = [
-    ("phi", (), "rad", "pendulum angle phi in its current frame"),
-    ("theta", (), "rad", "pendulum angle theta in its current frame"),
-    ("phi_dot", (), "rad/s", "rate of phi"),
-    ("theta_dot", (), "rad/s", "rate of theta"),
-    ("l_B", (3,), "m", "pendulum vector from the pivot to the slosh mass, body frame"),
-]
-
-
-def _size(shape: tuple[int, ...]) -> int:
-    return int(np.prod(shape)) if shape else 1
 
 
 def _slices(model) -> list[tuple[str, SeriesSpec, slice]]:
-    entries = []
-    o = 0
-    for name, shape, units, desc in _HUB:
-        entries.append((name, SeriesSpec(shape, units, desc), slice(o, o + _size(shape))))
-        o += _size(shape)
-    assert o == OUT_HUB
-    groups = (("tank", model.tank_names, _TANK, OUT_PER_TANK),
-              ("thruster", model.thruster_names, _THRUSTER, OUT_PER_THR),
-              ("pendulum", model.pendulum_names, _PENDULUM, OUT_PER_PEND))
-    for group, names, fields, per in groups:
-        for who in names:
-            start = o
-            for field, shape, units, desc in fields:
-                entries.append((f"{group}/{who}/{field}", SeriesSpec(shape, units, desc),
-                                slice(o, o + _size(shape))))
-                o += _size(shape)
-            assert o - start == per
-    spec = getattr(model, "flight_software", None)
-    if spec is not None and spec.law is not None:  # held flight-software values, appended
-        for name, shape, units, desc in CONTROL_SERIES:
-            entries.append((name, SeriesSpec(shape, units, desc), slice(o, o + _size(shape))))
-            o += _size(shape)
+    """Every series of the row, from the model's declared layout (layout.py), then the held
+    flight-software values (runs with [control])."""
+    entries = [(name, SeriesSpec(f.shape, f.units, f.description), sl)
+               for name, f, sl in model.layout.series]
+    o = model.layout.n_out
+    spec = model.flight_software
+    if spec is not None and spec.law is not None:
+        for f in CONTROL_SERIES:
+            entries.append((f.name, SeriesSpec(f.shape, f.units, f.description),
+                            slice(o, o + f.size)))
+            o += f.size
     return entries
 
 
@@ -197,15 +138,15 @@ def conserved_quantities(model) -> set[str]:
     ideal = bool(model.extras.get("ideal_actuators"))
     impulsive = (any(model.ramp_times[b.thruster] <= 0.0 for b in model.burns)
                  or bool(model.extras.get("impulsive_control")))
-    damped = k.n_pend > 0 and bool(np.any(k.pend_damping_B != 0.0))
+    damped = k.pendulums.n > 0 and bool(np.any(k.pendulums.damping_B != 0.0))
     out = set()
     if not impulsive and not ideal:
-        if k.gravity_model == GRAVITY_NONE:
+        if k.gravity.model == GRAVITY_NONE:
             out.add("closed_linear_momentum")
-        if k.gravity_model in (GRAVITY_NONE, GRAVITY_POINT):
+        if k.gravity.model in (GRAVITY_NONE, GRAVITY_POINT):
             out.add("closed_angular_momentum")
     if not fires and not ideal:
-        if k.gravity_model in (GRAVITY_NONE, GRAVITY_POINT):
+        if k.gravity.model in (GRAVITY_NONE, GRAVITY_POINT):
             out.add("rotational_angular_momentum")
         if not damped:
             out.add("total_energy")

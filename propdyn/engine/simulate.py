@@ -17,7 +17,8 @@ from typing import Callable
 import numpy as np
 
 from propdyn.engine.compile import CompiledModel, compile_model
-from propdyn.engine.effectors.pendulums import SWITCH_THETA, frame_switch
+from propdyn.engine.effectors.pendulums import SWITCH_THETA, Y, switch_frames
+from propdyn import run_control
 from propdyn.engine.compiled_stepping import (
     N_COUNTERS, NOT_FINITE, REACHED_END, STEP_TOO_SMALL, dop853_segment, rk4_segment,
 )
@@ -26,7 +27,6 @@ from propdyn.engine.integrate import Counters, advance_adaptive, outputs, rhs, s
 from propdyn.engine.manoeuvres import BurnLedger
 from propdyn.engine.model import Segment
 from propdyn.engine.output import MemorySink, Result, RunStats, Sink
-from propdyn.engine.rhs import output_size
 from propdyn.engine.schedule import breakpoints, first_empty_time, mixing_at, throttles
 from propdyn.engine.series import SeriesWriter, conserved_quantities, series_layout
 
@@ -34,6 +34,17 @@ __all__ = ["compile_model", "simulate", "run", "Segment"]
 
 PENDULUM_SWITCH_LIMIT = SWITCH_THETA  # seed 002: switch the pendulum frame past |theta| = pi/4
 CHUNK = 2048  # samples per chunk handed to the sink
+WORK_PER_CALL = 2000  # RHS evaluations per call into the compiled loops (~10-50 ms): between
+#                       calls, stop requests are honoured (run_control.check)
+MAX_STEPS = 20_000_000  # a run needing more integration steps than this is stuck
+
+
+class StepSizeCollapsed(RuntimeError):
+    """The integrator's step became negligible next to t, or the step budget ran out."""
+
+
+class NotFinite(FloatingPointError):
+    """A state or derivative became NaN or infinite."""
 
 
 class _Run:
@@ -42,7 +53,7 @@ class _Run:
     def __init__(self, model: CompiledModel):
         self.model = model
         k = model.kernel
-        self.empty = np.zeros(k.n_tank, dtype=bool)
+        self.empty = np.zeros(k.tanks.n, dtype=bool)
         self.pend_P_B = model.pend_P0_B.copy()
         self.counters = Counters()
         self.frame_switches = 0
@@ -50,11 +61,12 @@ class _Run:
         self.samples = np.append(np.arange(0.0, model.duration, model.output_interval),
                                  model.duration)
         self.samples = np.unique(self.samples)
-        self.n_out = output_size(k.n_tank, k.n_thr, k.n_pend)
+        self.n_out = k.at.n_out
         self.buffer = np.empty((CHUNK, self.n_out))  # sample rows from the compiled loops
         self.buffer_times = np.empty(CHUNK)
         self.fsw = FlightSoftware(model)  # [control] ticks, prescribed pointing (none: idle)
         self.ledger = BurnLedger(model)
+        self.t = 0.0  # reached so far (for the message of a run that stops)
 
     def flight_software(self, t: float, t_next: float, x: np.ndarray) -> np.ndarray:
         """At a segment start: burn bookkeeping, then the tick due at t (if any)."""
@@ -63,37 +75,27 @@ class _Run:
             return x
         k = self.model.kernel
         held = self.segment(t, t_next)  # open-loop burns at t+, commands held before the tick
-        return self.fsw.tick(t, x, lambda y: rhs(t, y, k, held)[3:6])
+        return self.fsw.tick(t, x, lambda y: rhs(t, y, k, held)[self.model.layout.V])
 
     def segment(self, t0: float, t1: float) -> Segment:
         m = self.model
-        a, b = throttles(m.burns, m.ramp_times, m.kernel.n_thr, t0, t1)
+        a, b = throttles(m.burns, m.ramp_times, m.kernel.thrusters.n, t0, t1)
         a_ctrl, b_ctrl = self.fsw.throttles(t0, t1)  # held ACS commands (burns win)
         A = mixing_at(m.A0, m.valves, t0)
         A[self.empty, :] = 0.0
         return Segment(t0, a + a_ctrl, b + b_ctrl, A, self.pend_P_B.copy(),
                        self.fsw.ideal_torque_B(), np.zeros(3))
 
-    def switch_pendulum_frames(self, x: np.ndarray) -> None:
-        """Seed 002 eqs. 73-74: past |theta| = pi/4, re-base the pendulum frame on the rod;
-        l and l' are unchanged, the angles restart at 0."""
-        k = self.model.kernel
-        for p in range(k.n_pend):
-            sl = self.model.layout.pendulum(p)
-            if abs(x[sl][1]) > PENDULUM_SWITCH_LIMIT:
-                self.pend_P_B[p], x[sl] = frame_switch(x[sl].copy(), k.pend_length[p],
-                                                       self.pend_P_B[p])
-                self.frame_switches += 1
-
     def time_to_first_empty(self, seg: Segment, x: np.ndarray, horizon: float) -> tuple[float, int]:
         k = self.model.kernel
-        nu = np.maximum(seg.thr_a, 0.0) * k.thr_max_flow  # flow per unit share (rhs.nozzle_flows)
-        nudot = seg.thr_b * k.thr_max_flow
+        nu = np.maximum(seg.thr_a, 0.0) * k.thrusters.max_flow  # per unit share (thrusters.state)
+        nudot = seg.thr_b * k.thrusters.max_flow
         best, who = np.inf, -1
-        for i in range(k.n_tank):
+        mass = x[self.model.layout.tanks]
+        for i in range(k.tanks.n):
             if self.empty[i]:
                 continue
-            tau = first_empty_time(x[k.i_tank + i], -(seg.A[i] @ nu), -(seg.A[i] @ nudot), horizon)
+            tau = first_empty_time(mass[i], -(seg.A[i] @ nu), -(seg.A[i] @ nudot), horizon)
             if tau < best:
                 best, who = tau, i
         return best, who
@@ -111,6 +113,11 @@ def simulate(model: CompiledModel, sink: Sink | None = None,
     try:
         _integrate(run, writer, progress)
         writer.flush()
+    except run_control.RunStopped as stop:  # asked to stop: failed, with every sample so far
+        writer.flush()
+        sink.fail(f"{stop.reason} at t = {run.t:.6g} s", _stats(run, wall0),
+                  _summary(run, writer))
+        raise
     except Exception as exc:  # a failed run keeps what it has, marked failed
         writer.flush()
         stats = _stats(run, wall0)
@@ -129,7 +136,7 @@ def run(scenario, sink: Sink | None = None, progress=None) -> Result | None:
 
 def _summary(run: _Run, writer: SeriesWriter) -> dict[str, float]:
     summary = writer.summary(run.empty, conserved_quantities(run.model))
-    if run.model.kernel.n_pend:
+    if run.model.kernel.pendulums.n:
         summary["pendulum_frame_switches"] = float(run.frame_switches)
     summary.update(run.fsw.summary())
     summary.update(run.ledger.summary(writer.first, writer.last, writer.index))
@@ -155,16 +162,20 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
     t = 0.0
     for t_next in bps[1:]:
         while t < t_next:
+            run_control.check()
             x = run.flight_software(t, t_next, x)
             seg = run.segment(t, t_next)
             writer.release(t, x, seg)  # a sample at a tick instant: after the tick
             tau, tank = run.time_to_first_empty(seg, x, t_next - t)
             t_stop = t + tau if tank >= 0 else t_next
             t, x = _advance(run, seg, t, x, t_stop, writer)
+            run.t = t
             shadow_if_long(x)  # changes of coordinates, not of physics (eqs. 66; 73-74)
-            run.switch_pendulum_frames(x)
+            run.frame_switches += switch_frames(x, k, seg, PENDULUM_SWITCH_LIMIT)
+            run.pend_P_B[:] = seg.pend_P_B
             if tank >= 0 and t >= t_stop:
-                x[k.i_tank + tank] = 0.0  # exactly empty: its thrusters lose that feed
+                # exactly empty: its thrusters lose that feed
+                x[model.layout.tanks.start + tank] = 0.0
                 run.empty[tank] = True
                 run.events.append(f"t={t:.9g} s: tank '{model.tank_names[tank]}' empty")
             if progress is not None:
@@ -195,28 +206,50 @@ def _advance_compiled(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: flo
     counters = np.zeros(N_COUNTERS, dtype=np.int64)
     i = int(np.searchsorted(run.samples, t0, side="right"))
     f, h = np.empty(0), 0.0  # a segment starts afresh: derivative and first step re-estimated
+    carry = np.zeros(3)  # an RK4 stretch interrupted by a pause
     t = t0
-    while True:
-        if adaptive:
-            status, t, x, f, h, i, n = dop853_segment(
-                t, x, f, h, t1, k, seg, s.rtol, s.atol, s.max_step, run.samples, i,
-                run.buffer, 0, run.buffer_times, PENDULUM_SWITCH_LIMIT, counters)
-        else:
-            status, t, x, i, n = rk4_segment(
-                t, x, t1, s.step, k, seg, run.samples, i, run.buffer, 0, run.buffer_times,
-                PENDULUM_SWITCH_LIMIT, counters)
-        writer.block(run.buffer_times[:n], run.buffer[:n])
-        if status == NOT_FINITE:
-            raise FloatingPointError(f"the state derivative is not finite at t = {t:.9g} s")
-        if status == STEP_TOO_SMALL:
-            raise RuntimeError(f"integrator step became too small at t = {t:.9g} s")
-        if status == REACHED_END:
-            break
-    run.counters.rhs_evaluations += int(counters[0])
-    run.counters.steps += int(counters[1])
-    run.counters.rejected_steps += int(counters[2])
-    run.frame_switches += int(counters[4])
+    steps_before = run.counters.steps
+    try:
+        while True:
+            if adaptive:
+                status, t, x, f, h, i, n = dop853_segment(
+                    t, x, f, h, t1, k, seg, s.rtol, s.atol, s.max_step, run.samples, i,
+                    run.buffer, 0, run.buffer_times, PENDULUM_SWITCH_LIMIT, counters,
+                    WORK_PER_CALL)
+            else:
+                status, t, x, i, n = rk4_segment(
+                    t, x, t1, s.step, k, seg, run.samples, i, run.buffer, 0, run.buffer_times,
+                    PENDULUM_SWITCH_LIMIT, counters, WORK_PER_CALL, carry)
+            run.t = t
+            writer.block(run.buffer_times[:n], run.buffer[:n])
+            if status == NOT_FINITE:
+                raise NotFinite(_not_finite_message(run, seg, t, x))
+            if status == STEP_TOO_SMALL:
+                raise StepSizeCollapsed(f"step size collapsed at t = {t:.9g} s (h = {h:.3g} s)")
+            if status == REACHED_END:
+                break
+            if steps_before + int(counters[1]) > MAX_STEPS:
+                raise StepSizeCollapsed(f"step budget exceeded ({MAX_STEPS} steps) at "
+                                        f"t = {t:.9g} s: the run is stuck (stiff or unstable)")
+            run_control.check()  # between calls: a stop request ends the run here
+    finally:
+        run.counters.rhs_evaluations += int(counters[0])
+        run.counters.steps += int(counters[1])
+        run.counters.rejected_steps += int(counters[2])
+        run.frame_switches += int(counters[4])
     return t, x
+
+
+def _not_finite_message(run: _Run, seg: Segment, t: float, x: np.ndarray) -> str:
+    """Name the first quantity that is not finite: in the state, else in its derivative."""
+    names = run.model.layout.state_names()
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        return f"{names[bad[0]]} is not finite at t = {t:.9g} s"
+    bad = np.flatnonzero(~np.isfinite(rhs(t, x, run.model.kernel, seg)))
+    if bad.size:
+        return f"the rate of {names[bad[0]]} is not finite at t = {t:.9g} s"
+    return f"the integrator's error estimate is not finite at t = {t:.9g} s"
 
 
 def _advance_scipy(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
@@ -225,8 +258,9 @@ def _advance_scipy(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
     model = run.model
     k = model.kernel
     sample = lambda ts, xs: writer.sample(ts, outputs(ts, xs, k, seg, run.n_out))  # noqa: E731
-    needs_switch = lambda y: (y[6:9] @ y[6:9] > 1.0  # noqa: E731
-                              or (bool(k.n_pend) and _any_pendulum_beyond(y, k)))
+    sigma = model.layout.SIGMA
+    needs_switch = lambda y: (y[sigma] @ y[sigma] > 1.0  # noqa: E731
+                              or (bool(k.pendulums.n) and _any_pendulum_beyond(y, k)))
     resume = run.counters.last_step or None  # resuming after a switch: keep the step size
     run.counters.last_step = 0.0
     return advance_adaptive(k, seg, t0, x, t1, run.samples, model.settings, sample,
@@ -234,5 +268,5 @@ def _advance_scipy(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
 
 
 def _any_pendulum_beyond(y: np.ndarray, k) -> bool:
-    thetas = y[k.i_pend + 1:k.i_pend + 4 * k.n_pend:4]
+    thetas = y[k.at.i_pend + Y.theta:k.at.i_pend + Y.size * k.pendulums.n:Y.size]
     return bool(np.any(np.abs(thetas) > PENDULUM_SWITCH_LIMIT))

@@ -25,7 +25,9 @@ from pydantic import (
     model_validator,
 )
 
-G0 = 9.80665  # [m/s^2] standard gravity, in every Isp relation
+from propdyn.engine.formulas import (  # noqa: F401 - stated once, pure Python
+    G0, TANK_MODELS, cylinder_full_mass, max_mass_flow, sphere_full_mass,
+)
 
 UNIT_TOLERANCE = 1e-6  # unit vectors and orthonormal frames, as the format promises
 SYMMETRY_TOLERANCE = 1e-9  # relative to the largest entry of the matrix
@@ -346,7 +348,7 @@ class EmptyingTank(TankBase):
 
     @property
     def full_mass(self) -> float:
-        return self.density * 4.0 / 3.0 * math.pi * self.radius**3
+        return sphere_full_mass(self.radius, self.density)
 
     @model_validator(mode="after")
     def _not_overfilled(self) -> EmptyingTank:
@@ -368,7 +370,7 @@ class CentrifugalBurnTank(TankBase):
 
     @property
     def full_mass(self) -> float:
-        return self.density * math.pi * self.radius**2 * 2.0 * self.half_height
+        return cylinder_full_mass(self.radius, self.half_height, self.density)
 
     @model_validator(mode="after")
     def _not_overfilled(self) -> CentrifugalBurnTank:
@@ -387,8 +389,6 @@ Tank = Annotated[
           CentrifugalBurnTank],
     Field(discriminator="model"),
 ]
-TANK_MODELS = ("constant_volume", "constant_density", "emptying", "uniform_burn",
-               "centrifugal_burn")
 
 
 # ----------------------------------------------------------------------- thrusters, burns
@@ -408,7 +408,7 @@ class Thruster(StrictModel):
     @property
     def max_mass_flow(self) -> float:
         """[kg/s] outflow at full throttle: thrust = isp g0 mass_flow."""
-        return self.thrust / (self.isp * G0)
+        return max_mass_flow(self.thrust, self.isp)
 
     @model_validator(mode="after")
     def _ramp_time_iff_ramping(self) -> Thruster:

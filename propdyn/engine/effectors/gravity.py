@@ -6,10 +6,21 @@ The body's pole is the inertial n3 axis. Potential per unit mass
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from propdyn.engine.model import GRAVITY_J2, GRAVITY_NONE
+from propdyn.engine.vec import tmtv
+
+GRAVITY_NONE, GRAVITY_POINT, GRAVITY_J2 = 0, 1, 2
+
+
+class GravityParams(NamedTuple):
+    model: int  # GRAVITY_NONE, GRAVITY_POINT, GRAVITY_J2
+    mu: float  # [m^3/s^2]
+    j2: float
+    r_eq: float  # [m] equatorial radius
 
 
 @njit(cache=True)
@@ -39,3 +50,17 @@ def gravity_potential(model, mu, j2, r_eq, r_N):
     if model == GRAVITY_J2:
         phi += mu / r * j2 * (r_eq * r_eq / r2) * 0.5 * (3.0 * r_N[2] * r_N[2] / r2 - 1.0)
     return phi
+
+
+@njit(cache=True)
+def at_centre_of_mass(grav, r_BN_N, BN, q, m_sc):
+    """r_CN_N = r_BN_N + [NB] q / m and g(r_CN_N): gravity evaluated at C (docs/engine.md)."""
+    c0, c1, c2 = tmtv(BN, q[0] / m_sc, q[1] / m_sc, q[2] / m_sc)
+    r_CN_N = np.empty(3)
+    r_CN_N[0], r_CN_N[1], r_CN_N[2] = r_BN_N[0] + c0, r_BN_N[1] + c1, r_BN_N[2] + c2
+    return gravity_acceleration(grav.model, grav.mu, grav.j2, grav.r_eq, r_CN_N), r_CN_N
+
+
+@njit(cache=True)
+def potential_per_mass(grav, r_CN_N):
+    return gravity_potential(grav.model, grav.mu, grav.j2, grav.r_eq, r_CN_N)

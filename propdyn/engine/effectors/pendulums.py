@@ -62,13 +62,48 @@ mass-rate terms:
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
+from propdyn.engine.effectors.contract import M, MDOT, Q, QP
+from propdyn.engine.layout import Field, Kind, field_offsets
 from propdyn.engine.vec import cross as _cross
 
 COEF_SIZE = 14  # a_phi(3), b_phi(3), c_phi, a_theta(3), b_theta(3), c_theta
 SWITCH_THETA = np.pi / 4.0  # seed, "Reference system change": switch when |theta| reaches pi/4
+
+STATE = (
+    Field("phi", (), "rad", "pendulum angle phi in its current frame"),
+    Field("theta", (), "rad", "pendulum angle theta in its current frame"),
+    Field("phi_dot", (), "rad/s", "rate of phi"),
+    Field("theta_dot", (), "rad/s", "rate of theta"),
+)
+OUTPUTS = (*STATE,
+           Field("l_B", (3,), "m", "pendulum vector from the pivot to the slosh mass, body frame"))
+KIND = Kind("pendulum", state=STATE, outputs=OUTPUTS)
+Y = field_offsets("PendulumState", STATE)  # Y.theta == 1 within a pendulum's block
+O = field_offsets("PendulumOutputs", OUTPUTS)
+
+
+class PendulumParams(NamedTuple):
+    n: int
+    mass: np.ndarray  # (n,)
+    length: np.ndarray  # (n,)
+    d_B: np.ndarray  # (n, 3) pivot (tank centre) r_TB_B
+    damping_B: np.ndarray  # (n, 3, 3)
+    tank: np.ndarray  # (n,) int64 index of the tank it drains with, -1 if none
+    share: np.ndarray  # (n,) share of its tank's propellant this pendulum carries
+
+
+class PendulumData(NamedTuple):
+    mass: np.ndarray  # (n,) current mass (drains with its tank)
+    mdot: np.ndarray
+    mddot: np.ndarray
+    r: np.ndarray  # (n, 3) r_Pc/B
+    rp: np.ndarray  # (n, 3) its body rate
+    coef: np.ndarray  # (n, COEF_SIZE) filled by coupled_terms
 
 
 
@@ -263,3 +298,107 @@ def frame_switch(y4, length, P_B):
     new_y4[2] = (rp @ new_P[1]) / length  # eq. 73
     new_y4[3] = -(rp @ new_P[2]) / length  # eq. 74
     return new_P, new_y4
+
+
+# ------------------------------------------------------------------ the effector's roles
+
+
+@njit(cache=True)
+def _y4(x, at, k):
+    o = at.i_pend + Y.size * k
+    return x[o:o + Y.size]
+
+
+@njit(cache=True)
+def state(x, pend, at, P_B, td):
+    """Masses (a pendulum with a tank carries a fixed share of its propellant) and r, r'."""
+    n = pend.n
+    pd = PendulumData(np.empty(n), np.zeros(n), np.zeros(n), np.empty((n, 3)),
+                      np.empty((n, 3)), np.zeros((n, COEF_SIZE)))
+    for k in range(n):
+        pd.mass[k] = pend.mass[k]
+        tank = pend.tank[k]
+        if tank >= 0:  # drains with its tank
+            pd.mass[k] = pend.share[k] * td.mass[tank]
+            pd.mdot[k] = pend.share[k] * td.mdot[tank]
+            pd.mddot[k] = pend.share[k] * td.mddot[tank]
+        pendulum_kinematics(_y4(x, at, k), pend.length[k], pend.d_B[k], P_B[k], pd.r[k],
+                            pd.rp[k])
+    return pd
+
+
+@njit(cache=True)
+def coupled_terms(x, pend, at, P_B, pd, body, system):
+    """Each live pendulum's point-mass rows (add_pendulum_terms); with the full mass model
+    and a tank, the mass-rate terms of its propellant flowing on to the nozzles. A drained
+    pendulum has no mass and no dynamics: its coefficients stay 0."""
+    for k in range(pend.n):
+        if pd.mass[k] <= 0.0:
+            continue
+        y4, L, d, frame = _y4(x, at, k), pend.length[k], pend.d_B[k], P_B[k]
+        add_pendulum_terms(y4, pd.mass[k], L, d, frame, pend.damping_B[k], body.omega,
+                           system.M, system.f, pd.coef[k])
+        if body.full and pend.tank[k] >= 0:
+            add_pendulum_mass_flow_terms(y4, pd.mdot[k], pd.mddot[k], L, d, frame, body.omega,
+                                         system.f)
+
+
+@njit(cache=True)
+def mass_properties(x, pend, at, P_B, pd, mp):
+    for k in range(pend.n):
+        mk = pd.mass[k]
+        if mk <= 0.0:
+            continue
+        add_pendulum_mass_properties(_y4(x, at, k), mk, pend.length[k], pend.d_B[k], P_B[k],
+                                     mp.v[Q], mp.I_B)
+        mp.s[M] += mk
+        mp.s[MDOT] += pd.mdot[k]
+        for a in range(3):
+            mp.v[QP, a] += pd.mdot[k] * pd.r[k, a] + mk * pd.rp[k, a]
+
+
+@njit(cache=True)
+def momentum(x, pend, at, P_B, pd, body, mom):
+    for k in range(pend.n):
+        if pd.mass[k] > 0.0:
+            add_pendulum_momentum(_y4(x, at, k), pd.mass[k], pend.length[k], pend.d_B[k],
+                                  P_B[k], body.omega, mom.P, mom.H, mom.T)
+
+
+@njit(cache=True)
+def derivatives(x, pend, at, pd, td, sol, xdot):
+    """Angles' rates, and (phi_ddot, theta_ddot) from the solved a_B, omegadot (eqs. 67-68);
+    a pendulum drained with its tank freezes."""
+    for k in range(pend.n):
+        o = at.i_pend + Y.size * k
+        phi_ddot, theta_ddot = pendulum_accelerations(pd.coef[k], sol[0:3], sol[3:6])
+        drained = pend.tank[k] >= 0 and td.mass[pend.tank[k]] <= 0.0
+        xdot[o + Y.phi] = 0.0 if drained else x[o + Y.phi_dot]
+        xdot[o + Y.theta] = 0.0 if drained else x[o + Y.theta_dot]
+        xdot[o + Y.phi_dot] = phi_ddot
+        xdot[o + Y.theta_dot] = theta_ddot
+
+
+@njit(cache=True)
+def outputs(x, pend, at, pd, out):
+    for k in range(pend.n):
+        o = at.o_pend + k * O.size
+        out[o:o + Y.size] = _y4(x, at, k)
+        out[o + O.l_B:o + O.l_B + 3] = pd.r[k] - pend.d_B[k]  # from the pivot to the mass
+
+
+@njit(cache=True)
+def switch_frames(y, m, seg, limit):
+    """Seed 002 eqs. 73-74: past |theta| = limit, re-base the pendulum frame on the rod
+    (written into seg.pend_P_B); l and l' are unchanged, the angles restart at 0. Returns
+    the number of switches."""
+    n = 0
+    for k in range(m.pendulums.n):
+        o = m.at.i_pend + Y.size * k
+        if abs(y[o + Y.theta]) > limit:
+            new_P, new_y4 = frame_switch(y[o:o + Y.size].copy(), m.pendulums.length[k],
+                                         seg.pend_P_B[k])
+            seg.pend_P_B[k] = new_P
+            y[o:o + Y.size] = new_y4
+            n += 1
+    return n

@@ -15,8 +15,8 @@ fuel left sits at the outlet, towards -k3, below a free-surface plane perpendicu
 Only mass derivatives are given; the engine forms the time derivatives by the chain rule
 (`r' = r_m mdot`, `r'' = r_mm mdot^2 + r_m mddot`, `I' = I_m mdot`, docs/engine.md).
 
-`params` is float64[4] = (radius, half_height, density, 0.0); entries a model does not use are
-ignored (see `required_geometry`).
+`params` is a float64 row whose columns are named in formulas.TANK_GEOMETRY (radius,
+half_height, density); entries a model does not use are ignored (see `required_geometry`).
 
 Mass outside the physical range is clamped: m < 0 is treated as 0 (a drained tank: zero mass,
 zero inertia, never NaN) and, for the models with a maximum (emptying, centrifugal_burn),
@@ -37,8 +37,15 @@ import math
 import numpy as np
 from numba import njit
 
-CONSTANT_VOLUME, CONSTANT_DENSITY, EMPTYING, UNIFORM_BURN, CENTRIFUGAL_BURN = 0, 1, 2, 3, 4
-MODEL_NAMES = ("constant_volume", "constant_density", "emptying", "uniform_burn", "centrifugal_burn")
+from propdyn.engine import formulas
+from propdyn.engine.formulas import (  # noqa: F401 - the codes and names are stated there once
+    CENTRIFUGAL_BURN, CONSTANT_DENSITY, CONSTANT_VOLUME, EMPTYING, TANK_DENSITY,
+    TANK_HALF_HEIGHT, TANK_RADIUS, UNIFORM_BURN,
+)
+from propdyn.engine.formulas import TANK_MODELS as MODEL_NAMES
+
+_sphere_full_mass = njit(cache=True)(formulas.sphere_full_mass)
+_cylinder_full_mass = njit(cache=True)(formulas.cylinder_full_mass)
 
 # Emptying tank: the centre-of-mass derivatives are singular at exactly full and exactly empty
 # (the free surface vanishes; r_m ~ m^-1/2 at empty, r_mm ~ (m_full - m)^-1/2 at full and
@@ -47,13 +54,7 @@ MODEL_NAMES = ("constant_volume", "constant_density", "emptying", "uniform_burn"
 # [EMPTYING_FILL_EPS, 1 - EMPTYING_FILL_EPS]; the values r and I use the true fill.
 EMPTYING_FILL_EPS = 1e-9
 
-_GEOMETRY = {
-    "constant_volume": ("radius",),
-    "constant_density": ("density",),
-    "emptying": ("radius", "density"),
-    "uniform_burn": ("radius", "half_height"),
-    "centrifugal_burn": ("radius", "half_height", "density"),
-}
+_GEOMETRY = formulas.TANK_REQUIRED_GEOMETRY
 
 
 def required_geometry(model_name: str) -> tuple[str, ...]:
@@ -67,14 +68,13 @@ def required_geometry(model_name: str) -> tuple[str, ...]:
 @njit(cache=True)
 def full_mass(model, params):
     """Largest fuel mass the model can hold [kg]; np.inf when it has no maximum."""
-    radius = params[0]
-    half_height = params[1]
-    density = params[2]
+    radius = params[TANK_RADIUS]
+    half_height = params[TANK_HALF_HEIGHT]
+    density = params[TANK_DENSITY]
     if model == EMPTYING:
-        return density * 4.0 / 3.0 * math.pi * radius**3
-    if model == CENTRIFUGAL_BURN:
-        # full when the burn radius r_b is 0 (eq. 104 with r_b = 0)
-        return density * math.pi * radius**2 * 2.0 * half_height
+        return _sphere_full_mass(radius, density)
+    if model == CENTRIFUGAL_BURN:  # full when the burn radius r_b is 0 (eq. 104 with r_b = 0)
+        return _cylinder_full_mass(radius, half_height, density)
     return np.inf
 
 
@@ -134,7 +134,7 @@ def _set_diag(out, a11, a33):
 
 @njit(cache=True)
 def _emptying(R, rho, m, out_r, out_r_m, out_r_mm, out_I, out_I_m, out_I_mm):
-    m_full = rho * 4.0 / 3.0 * math.pi * R**3
+    m_full = _sphere_full_mass(R, rho)
     f = m / m_full
     if f > 1.0:
         f = 1.0
@@ -193,9 +193,9 @@ def fuel_properties(model, params, m, out_r, out_r_m, out_r_mm, out_I, out_I_m, 
     """Fill the fuel centre of mass (from T) and inertia (about the fuel centre of mass), with
     their first and second mass derivatives, all in tank-frame components (module docstring)."""
     _zero(out_r, out_r_m, out_r_mm, out_I, out_I_m, out_I_mm)
-    R = params[0]
-    hh = params[1]
-    rho = params[2]
+    R = params[TANK_RADIUS]
+    hh = params[TANK_HALF_HEIGHT]
+    rho = params[TANK_DENSITY]
     if m < 0.0:
         m = 0.0
 
@@ -234,7 +234,7 @@ def fuel_properties(model, params, m, out_r, out_r_m, out_r_mm, out_I, out_I_m, 
         rb2 = R * R - m / (2.0 * math.pi * rho * hh)
         if rb2 < 0.0:  # m beyond full: clamp to full
             rb2 = 0.0
-            m = 2.0 * math.pi * rho * hh * R * R
+            m = _cylinder_full_mass(R, hh, rho)
         _set_diag(out_I, m * ((R * R + rb2) / 4.0 + hh * hh / 3.0), m * (R * R + rb2) / 2.0)  # 106-107
         # eqs. 108-109 (they agree): I11_m = r_b^2/2 + hh^2/3, I33_m = r_b^2, using d(r_b^2)/dm =
         # -1/(2 pi rho hh) (eq. 105); then I11_mm = -1/(4 pi rho hh), I33_mm = -1/(2 pi rho hh)

@@ -1,0 +1,162 @@
+"""The hub: the rigid body B whose motion the coupled system solves for, and the spacecraft
+totals it reports (mass properties about C, momenta, the seed-002 conserved quantities).
+
+State: r_BN_N, v_BN_N, sigma_BN, omega_BN_B. The hub is a rigid effector (eqs. 44, 16):
+constant mass, centre of mass and inertia.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from propdyn.engine.effectors.contract import M, MDOT, Q, QP
+from propdyn.engine.gnc.mrp import mrp_kinematics
+from propdyn.engine.layout import Field, Kind, field_offsets
+from propdyn.engine.vec import add3, cross, mtv, mv, skew_sq_T, tmtv
+
+STATE = (
+    Field("r_BN_N", (3,), "m", "position of body origin B from N, inertial frame"),
+    Field("v_BN_N", (3,), "m/s", "inertial velocity of B, inertial frame"),
+    Field("sigma_BN", (3,), "-", "MRP attitude of B relative to N (shadow set when |sigma| > 1)"),
+    Field("omega_BN_B", (3,), "rad/s", "angular velocity of B relative to N, body frame"),
+)
+OUTPUTS = (  # the spacecraft's own series, full paths, in the result's order
+    Field("hub/r_BN_N", (3,), "m", "position of body origin B from N, inertial frame"),
+    Field("hub/v_BN_N", (3,), "m/s", "inertial velocity of B, inertial frame"),
+    Field("hub/sigma_BN", (3,), "-", "MRP attitude of B relative to N (|sigma| <= 1)"),
+    Field("hub/omega_BN_B", (3,), "rad/s", "angular velocity of B relative to N, body frame"),
+    Field("hub/r_CN_N", (3,), "m", "spacecraft centre of mass C from N, inertial frame"),
+    Field("hub/v_CN_N", (3,), "m/s", "inertial velocity of C"),
+    Field("hub/mass", (), "kg", "whole spacecraft mass"),
+    Field("hub/r_CB_B", (3,), "m", "centre of mass C from B, body frame"),
+    Field("hub/inertia_C_B", (3, 3), "kg m^2", "whole spacecraft inertia about C, body frame"),
+    Field("conserved/orbital_energy", (), "J", "1/2 m |v_C|^2 + m Phi(r_C)"),
+    Field("conserved/rotational_energy", (), "J", "kinetic energy about C (seed 002 eq. 69)"),
+    Field("conserved/orbital_angular_momentum_N", (3,), "kg m^2/s", "m r_C x v_C"),
+    Field("conserved/rotational_angular_momentum_C_N", (3,), "kg m^2/s",
+          "angular momentum about C (seed 002 eq. 71), internal flow included"),
+    Field("conserved/linear_momentum_N", (3,), "kg m/s",
+          "linear momentum of everything inside the spacecraft, internal flow included"),
+    Field("conserved/angular_momentum_N", (3,), "kg m^2/s",
+          "angular momentum about N of everything inside the spacecraft"),
+    Field("exhaust/linear_momentum_N", (3,), "kg m/s",
+          "linear momentum carried away by the exhaust"),
+    Field("exhaust/angular_momentum_N", (3,), "kg m^2/s",
+          "angular momentum about N carried away by the exhaust"),
+    Field("hub/mass_rate", (), "kg/s", "rate of change of the spacecraft mass"),
+)
+KIND = Kind("hub", state=STATE, outputs=OUTPUTS)
+X = field_offsets("HubState", STATE)  # X.sigma_BN == 6: offsets in the state vector
+O = field_offsets("HubOutputs", OUTPUTS)  # O.r_CB_B: offsets in the diagnostics row
+
+
+class HubParams(NamedTuple):
+    mass: float
+    r_BcB_B: np.ndarray  # (3,) hub centre of mass from B
+    I_Bc_B: np.ndarray  # (3, 3) about the hub centre of mass
+
+
+@njit(cache=True)
+def _inertia_about_B(hub):
+    """eq. 44: I_B = I_Bc + m [r~][r~]^T."""
+    mh, rh = hub.mass, hub.r_BcB_B
+    rh2 = rh[0] * rh[0] + rh[1] * rh[1] + rh[2] * rh[2]
+    Ih = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            Ih[a, b] = hub.I_Bc_B[a, b] - mh * rh[a] * rh[b] + (mh * rh2 if a == b else 0.0)
+    return Ih
+
+
+@njit(cache=True)
+def mass_properties(hub, mp):
+    """Rigid and of constant mass: m, q = m r_Bc (eq. 16), I_B (eq. 44); no rates."""
+    Ih = _inertia_about_B(hub)
+    for a in range(3):
+        mp.v[Q, a] += hub.mass * hub.r_BcB_B[a]
+        for b in range(3):
+            mp.I_B[a, b] += Ih[a, b]
+    mp.s[M] += hub.mass
+
+
+@njit(cache=True)
+def momentum(hub, body, mom):
+    """v_rel = omega x r_Bc: P += m v_rel, H += I_B omega, T += omega . I_B omega / 2."""
+    Ih_w = mv(_inertia_about_B(hub), body.omega)
+    mom.P[:] += hub.mass * cross(body.omega, hub.r_BcB_B)
+    mom.H[:] += Ih_w
+    mom.T[0] += 0.5 * (body.omega @ Ih_w)
+
+
+@njit(cache=True)
+def held_commands(seg, system):
+    """Ideal control force and torque held over the segment, applied to the hub."""
+    add3(system.f, 0, 1.0, seg.force_B[0], seg.force_B[1], seg.force_B[2])
+    add3(system.f, 3, 1.0, seg.torque_B[0], seg.torque_B[1], seg.torque_B[2])
+
+
+@njit(cache=True)
+def derivatives(x, body, sol, g_N, xdot):
+    """r' = v; v' = [NB] a_B + g(r_C) (gravity at C, docs/engine.md); sigma' (eq. 65 of
+    seed 000's MRP kinematics); omega' from the solve."""
+    a0, a1, a2 = tmtv(body.BN, sol[0], sol[1], sol[2])
+    for a in range(3):
+        xdot[X.r_BN_N + a] = x[X.v_BN_N + a]
+        xdot[X.omega_BN_B + a] = sol[3 + a]
+    xdot[X.v_BN_N] = a0 + g_N[0]
+    xdot[X.v_BN_N + 1] = a1 + g_N[1]
+    xdot[X.v_BN_N + 2] = a2 + g_N[2]
+    xdot[X.sigma_BN:X.sigma_BN + 3] = mrp_kinematics(x[X.sigma_BN:X.sigma_BN + 3], body.omega)
+
+
+@njit(cache=True)
+def outputs(x, body, mp, mom, X_B, r_CN_N, U_per_mass, exhaust_P, exhaust_H, out):
+    """The spacecraft's series. X_B = sum_j mu_j (r_Nj - c): the momentum not carried by C's
+    motion (the outflow's; exactly zero without flow). The quantities about C are formed
+    from small terms directly: taking H_N - m r_C x v_C or T - m v_C^2 / 2 in orbit would
+    lose them to cancellation."""
+    m_sc = mp.s[M]
+    omega, BN = body.omega, body.BN
+    c = mp.v[Q] / m_sc
+    cp = (mp.v[QP] - mp.s[MDOT] * c) / m_sc  # c' from (m c)' = m c' + mdot c (eq. 20)
+    r_B_N = x[X.r_BN_N:X.r_BN_N + 3]
+    v_B_N = x[X.v_BN_N:X.v_BN_N + 3]
+    cdot = cross(omega, c) + cp  # inertial rate of c, body components
+    v_CN_N = v_B_N + mtv(BN, cdot)
+    I_C = mp.I_B - m_sc * skew_sq_T(c, c)
+    X_N = mtv(BN, X_B)
+    H_rot_N = mtv(BN, mom.H - m_sc * cross(c, cdot)) + cross(r_B_N, X_N)  # eqs. 71-72
+    T_rot = v_B_N @ X_N + mom.T[0] - 0.5 * m_sc * (cdot @ cdot)  # eqs. 69-70
+    T_orb = 0.5 * m_sc * (v_CN_N @ v_CN_N)
+    H_orb = m_sc * cross(r_CN_N, v_CN_N)
+
+    out[O.r_BN_N:O.omega_BN_B + 3] = x[X.r_BN_N:X.omega_BN_B + 3]
+    out[O.r_CN_N:O.r_CN_N + 3] = r_CN_N
+    out[O.v_CN_N:O.v_CN_N + 3] = v_CN_N
+    out[O.mass] = m_sc
+    out[O.r_CB_B:O.r_CB_B + 3] = c
+    out[O.inertia_C_B:O.inertia_C_B + 9] = I_C.ravel()
+    out[O.conserved_orbital_energy] = T_orb + m_sc * U_per_mass  # Basilisk totOrbEnergy
+    out[O.conserved_rotational_energy] = T_rot
+    out[O.conserved_orbital_angular_momentum_N:O.conserved_orbital_angular_momentum_N + 3] = H_orb
+    o = O.conserved_rotational_angular_momentum_C_N
+    out[o:o + 3] = H_rot_N
+    o = O.conserved_linear_momentum_N
+    out[o:o + 3] = m_sc * v_CN_N + X_N  # everything inside the spacecraft, flow included
+    o = O.conserved_angular_momentum_N
+    out[o:o + 3] = H_orb + H_rot_N  # about N
+    out[O.exhaust_linear_momentum_N:O.exhaust_linear_momentum_N + 3] = exhaust_P
+    out[O.exhaust_angular_momentum_N:O.exhaust_angular_momentum_N + 3] = exhaust_H
+    out[O.mass_rate] = mp.s[MDOT]
+
+
+@njit(cache=True)
+def short_attitude(row):
+    """A sample reports sigma_BN on the short set (eq. 66)."""
+    o = O.sigma_BN
+    s2 = row[o] * row[o] + row[o + 1] * row[o + 1] + row[o + 2] * row[o + 2]
+    if s2 > 1.0:
+        row[o:o + 3] = -row[o:o + 3] / s2

@@ -1,0 +1,91 @@
+"""Run control in the engine (issue 14): every call into compiled stepping code returns after
+bounded work, a stop request ends the run as failed with every sample so far, a stuck run
+ends naming the cause; pausing never changes what is computed."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from builders import build, free_space, multi_tank_spacecraft
+from propdyn import run_control
+from propdyn.engine import simulate as sim
+from propdyn.engine.output import MemorySink
+from propdyn.engine.simulate import compile_model, simulate
+
+
+@pytest.fixture(autouse=True)
+def _no_pending_stop():
+    run_control.reset()
+    yield
+    run_control.reset()
+
+
+def long_coast(integrator: str = "dop853") -> dict:
+    """A tumbling rigid body for 1e9 s with one sample every 1e8 s: without bounded calls
+    the compiled loop would not return to Python for minutes."""
+    extra = {"step": 0.05} if integrator == "rk4" else {}
+    doc = free_space(1e9, integrator=integrator, output_interval=1e8, **extra)
+    doc["initial"]["attitude"]["omega_BN_B"] = [0.3, -0.2, 0.5]
+    return doc
+
+
+@pytest.mark.parametrize("integrator", ["dop853", "rk4"])
+def test_stop_request_from_another_thread_fails_the_run_with_its_samples(integrator):
+    model = compile_model(build(long_coast(integrator)))
+    simulate(compile_model(build(free_space(1.0, integrator=integrator, step=0.1))))  # warm
+    sink = MemorySink()
+    timer = threading.Timer(0.3, run_control.request_stop, ("interrupted (SIGINT)", 130))
+    t0 = time.perf_counter()
+    timer.start()
+    with pytest.raises(run_control.RunStopped) as stopped:
+        simulate(model, sink)
+    elapsed = time.perf_counter() - t0
+    timer.join()
+    assert stopped.value.exit_code == 130
+    assert elapsed < 0.3 + 1.0  # honoured within 1 s of the request
+    r = sink.result
+    assert r.status == "failed"
+    assert r.message.startswith("interrupted (SIGINT) at t = ")
+    t_stop = float(r.message.split("t = ")[1].split()[0])
+    assert 0.0 < t_stop < 1e9
+    assert len(r.time) >= 1 and r.time[0] == 0.0  # every sample so far
+    assert r.summary["final_time"] == r.time[-1]
+
+
+@pytest.mark.parametrize("integrator", ["dop853", "rk4"])
+def test_pausing_the_compiled_loop_changes_nothing(integrator, monkeypatch):
+    """Resuming after a pause takes exactly the steps of an uninterrupted run."""
+    doc = multi_tank_spacecraft(22.0, integrator=integrator,
+                                **({"step": 0.01} if integrator == "rk4" else {}))
+    whole = simulate(compile_model(build(doc)))
+    monkeypatch.setattr(sim, "WORK_PER_CALL", 37)  # pause every few steps
+    paused = simulate(compile_model(build(doc)))
+    assert whole.status == paused.status == "complete"
+    assert paused.stats.steps == whole.stats.steps
+    assert paused.stats.rhs_evaluations == whole.stats.rhs_evaluations
+    for name in ("hub/omega_BN_B", "hub/sigma_BN", "tank/sphere/mass",
+                 "exhaust/angular_momentum_N"):
+        np.testing.assert_array_equal(paused[name], whole[name])
+
+
+def test_step_budget_ends_a_stuck_run_as_failed_naming_cause_and_time(monkeypatch):
+    monkeypatch.setattr(sim, "MAX_STEPS", 50)
+    monkeypatch.setattr(sim, "WORK_PER_CALL", 24)
+    r = simulate(compile_model(build(long_coast())))
+    assert r.status == "failed"
+    assert "step budget exceeded (50 steps) at t = " in r.message
+    assert len(r.time) >= 1
+
+
+def test_state_names_cover_the_state_vector():
+    model = compile_model(build(multi_tank_spacecraft(30.0)))
+    names = model.layout.state_names()
+    assert len(names) == model.layout.n_state
+    assert names[model.layout.SIGMA.start + 2] == "hub/sigma_BN[2]"
+    assert names[model.layout.tanks.start + 1] == "tank/grain/mass"
+    assert names[model.layout.thruster_dv.start + 1] == "thruster/side/delta_v"
+    assert len(set(names)) == len(names)
