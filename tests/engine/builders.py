@@ -68,3 +68,36 @@ def multi_tank_spacecraft(duration: float = 30.0, model: str = "ramping", **sim)
     doc["burn"] = [{"thruster": "main", "start": 1.0, "duration": 20.0, "throttle": 1.0},
                    {"thruster": "side", "start": 4.0, "duration": 15.0, "throttle": 0.8}]
     return doc
+
+
+# ------------------------------------------------------------------ running and checking
+
+
+def run(doc: dict):
+    """Validate and simulate a scenario document; the run must complete."""
+    from propdyn.engine.simulate import compile_model, simulate
+
+    result = simulate(compile_model(build(doc)))
+    assert result.status == "complete", result.message
+    return result
+
+
+def rel_drift(series) -> float:
+    """Largest |x(t) - x(0)| / |x(0)| over the run (norms of each sample for vectors and
+    matrices)."""
+    x = np.asarray(series, float)
+    dev = np.linalg.norm((x - x[0]).reshape(len(x), -1), axis=1)
+    return float(dev.max() / np.linalg.norm(x[0]))
+
+
+def closed_system_drift(r, inside: str, exhaust: str) -> tuple[float, float]:
+    """Spacecraft + exhaust: (largest change of inside + exhaust relative to the largest
+    inside value, that scale). `inside` e.g. "conserved/angular_momentum_N", `exhaust`
+    "exhaust/angular_momentum_N"."""
+    total = r[inside] + r[exhaust]
+    scale = np.max(np.linalg.norm(r[inside], axis=1))
+    return float(np.max(np.linalg.norm(total - total[0], axis=1)) / scale), float(scale)
+
+
+CLOSED_PAIRS = (("conserved/linear_momentum_N", "exhaust/linear_momentum_N"),
+                ("conserved/angular_momentum_N", "exhaust/angular_momentum_N"))

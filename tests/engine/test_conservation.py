@@ -5,22 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from builders import build, free_space, multi_tank_spacecraft
+from builders import (
+    CLOSED_PAIRS, closed_system_drift, free_space, multi_tank_spacecraft, rel_drift, run,
+)
 from propdyn.engine.model import G0
-from propdyn.engine.simulate import compile_model, simulate
-
-
-def run(doc):
-    result = simulate(compile_model(build(doc)))
-    assert result.status == "complete", result.message
-    return result
-
-
-def rel_drift(series: np.ndarray) -> float:
-    ref = series[0]
-    scale = np.linalg.norm(ref)
-    return float(np.max(np.linalg.norm(np.atleast_2d((series - ref).T).T.reshape(len(series), -1),
-                                       axis=1)) / scale)
 
 
 def test_torque_free_tumbling_body_conserves_energy_and_momentum():
@@ -77,11 +65,8 @@ def test_closed_system_momentum_with_exhaust(rtol):
     assert r["hub/mass"][0] - r["hub/mass"][-1] > 3.0
     spin_change = np.ptp(r["hub/omega_BN_B"], axis=0).max()
     assert spin_change > 1e-3  # the firing really disturbs the spacecraft
-    for inside, out in (("conserved/linear_momentum_N", "exhaust/linear_momentum_N"),
-                        ("conserved/angular_momentum_N", "exhaust/angular_momentum_N")):
-        total = r[inside] + r[out]
-        scale = np.max(np.linalg.norm(r[inside], axis=1))
-        err = np.max(np.linalg.norm(total - total[0], axis=1)) / scale
+    for inside, out in CLOSED_PAIRS:
+        err, scale = closed_system_drift(r, inside, out)
         assert err < 1e-9, (inside, err)
         # the exhaust really carries a lot away: the check is not vacuous
         assert np.linalg.norm(r[out][-1]) > 0.1 * scale

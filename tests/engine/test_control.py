@@ -15,25 +15,19 @@ import sys
 import numpy as np
 import pytest
 
-from builders import build, free_space
+from builders import build, free_space, run
 from propdyn.engine.flight_software import thrust_alignment
 from propdyn.engine.gnc.feedback import lyapunov, mrp_feedback, tracking_errors
 from propdyn.engine.gnc.force_mapping import torque_directions
 from propdyn.engine.gnc.mrp import mrp_to_dcm
 from propdyn.engine.model import G0
-from propdyn.engine.simulate import compile_model, simulate
+from propdyn.engine.simulate import compile_model
 from propdyn.scenarios.errors import ScenarioError
 from propdyn.scenarios.load import dump_toml
 
 INERTIA = [[30.0, 1.0, 0.5], [1.0, 25.0, -0.7], [0.5, -0.7, 20.0]]
 SIGMA_RN = [0.1, 0.2, -0.1]
 K, P = 4.0, [7.0, 8.0, 9.0]
-
-
-def run(doc):
-    result = simulate(compile_model(build(doc)))
-    assert result.status == "complete", result.message
-    return result
 
 
 def ideal_torque_body(period: float = 0.1, duration: float = 120.0) -> dict:

@@ -7,16 +7,9 @@ import copy
 import numpy as np
 import pytest
 
-from builders import build, free_space, multi_tank_spacecraft
+from builders import free_space, multi_tank_spacecraft, run
 from propdyn.engine.gnc.mrp import mrp_to_dcm
 from propdyn.engine.model import G0
-from propdyn.engine.simulate import compile_model, simulate
-
-
-def run(doc):
-    result = simulate(compile_model(build(doc)))
-    assert result.status == "complete", result.message
-    return result
 
 
 # ----------------------------------------------------------------------------- fig. 3, eq. 55

@@ -37,9 +37,11 @@ import pytest
 from scipy.integrate import simpson
 from scipy.interpolate import CubicSpline
 
-from builders import build, free_space, rotation, unit
+from builders import (
+    CLOSED_PAIRS, build, closed_system_drift, free_space, rel_drift, rotation, run, unit,
+)
 from propdyn.engine.model import G0
-from propdyn.engine.simulate import compile_model, simulate
+from propdyn.engine.simulate import compile_model
 from propdyn.scenarios.load import load_scenario
 
 MU_EARTH = 3.986004418e14  # [m^3/s^2] propdyn's earth (schema.CENTRAL_BODIES)
@@ -59,19 +61,6 @@ def gps(**simulation) -> dict:
         doc["simulation"].pop("rtol", None)
         doc["simulation"].pop("atol", None)
     return doc
-
-
-def run(doc: dict):
-    result = simulate(compile_model(build(doc)))
-    assert result.status == "complete", result.message
-    return result
-
-
-def rel_drift(series) -> float:
-    """Largest |x(t) - x(0)| / |x(0)| over the run (norms for vectors)."""
-    x = np.asarray(series, float)
-    dev = np.abs(x - x[0]) if x.ndim == 1 else np.linalg.norm(x - x[0], axis=1)
-    return float(dev.max() / np.linalg.norm(x[0]))
 
 
 def mrp_to_dcm(s) -> np.ndarray:
@@ -446,11 +435,8 @@ def test_draining_pendulums_closed_system_conserves_momentum(two_partitions, whi
     """Spacecraft (flow lines from each pendulum and rigid part included) + exhaust: linear
     and angular momentum about N constant to 1e-9, as tests/engine/test_conservation.py."""
     _, r = two_partitions[which]
-    for inside, out in (("conserved/linear_momentum_N", "exhaust/linear_momentum_N"),
-                        ("conserved/angular_momentum_N", "exhaust/angular_momentum_N")):
-        total = r[inside] + r[out]
-        scale = np.max(np.linalg.norm(r[inside], axis=1))
-        err = np.max(np.linalg.norm(total - total[0], axis=1)) / scale
+    for inside, out in CLOSED_PAIRS:
+        err, scale = closed_system_drift(r, inside, out)
         print(f"\npartition {which}: {inside} + exhaust, drift {err:.1e}")
         assert err < 1e-9, (inside, err)
         assert np.linalg.norm(r[out][-1]) > 0.1 * scale  # the exhaust carries a lot away
