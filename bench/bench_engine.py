@@ -69,15 +69,16 @@ def _rhs_loop(n, t, x, m, seg):
 
 
 def time_rhs_compiled(model, t0: float, t1: float, repeat: int) -> tuple[float, float]:
-    """(min, median) seconds of one RHS evaluation called from compiled code."""
+    """(min, median) CPU seconds of one RHS evaluation called from compiled code (thread CPU
+    time: on a shared, oversubscribed machine wall time mostly measures the waiting)."""
     seg = _Run(model).segment(t0, t1)
     x = model.x0.copy()
     _rhs_loop(10, 0.5 * (t0 + t1), x, model.kernel, seg)
     n, runs = 20000, []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = time.thread_time()
         _rhs_loop(n, 0.5 * (t0 + t1), x, model.kernel, seg)
-        runs.append((time.perf_counter() - start) / n)
+        runs.append((time.thread_time() - start) / n)
     return float(np.min(runs)), float(np.median(runs))
 
 
@@ -106,7 +107,7 @@ def main() -> None:
     gps = compile_model(load_scenario("gps-slosh").scenario)
     for label, m, (t0, t1) in (("depletion", model, (1.5, 2.0)), ("gps-slosh", gps, (0.0, 10.0))):
         lo, med = time_rhs_compiled(m, t0, t1, args.repeat)
-        print(f"one RHS evaluation in compiled code, {label}: min {lo * 1e6:.2f} us, "
+        print(f"one RHS evaluation in compiled code (CPU time), {label}: min {lo * 1e6:.2f} us, "
               f"median {med * 1e6:.2f} us ({args.repeat} rounds of 20000)")
     print(f"load average at end: {open('/proc/loadavg').read().split()[:3]}")
 
