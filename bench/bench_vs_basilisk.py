@@ -180,7 +180,7 @@ def rhs_costs(model) -> dict[str, float]:
     from numba import njit
 
     from propdyn.engine.integrate import rhs
-    from propdyn.engine.rhs import dynamics
+    from propdyn.engine.dynamics import dynamics
     from propdyn.engine.simulate import _Run
 
     k = model.kernel
@@ -222,7 +222,6 @@ def rotational_diagnostic_floor(model, r) -> dict:
     leaves every quantity about C unchanged in exact arithmetic (no internal flow here).
     Samples before the first pendulum-frame switch only (the re-evaluation needs the frame)."""
     from propdyn.engine.integrate import outputs
-    from propdyn.engine.rhs import output_size
     from propdyn.engine.simulate import _Run
 
     k, lay = model.kernel, model.layout
@@ -231,7 +230,7 @@ def rotational_diagnostic_floor(model, r) -> dict:
     theta = np.asarray(r[f"pendulum/{names[0]}/theta"])
     jumps = np.nonzero(np.abs(np.diff(theta)) > 0.3)[0]
     n_ok = int(jumps[0]) + 1 if jumps.size else len(theta)
-    n_out = output_size(k.n_tank, k.n_thr, k.n_pend)
+    n_out = k.at.n_out
     H, H0, T, T0 = [], [], [], []
     for i in range(n_ok):
         x = model.x0.copy()
@@ -643,13 +642,13 @@ def run_case(case: str, tmp: Path, bsk_python: str | None, duration: float | Non
                   f"states re-evaluated with r_BN_N = v_BN_N = 0: {f['dT_rot_still']:.1e} / "
                   f"{f['dH_rot_still']:.1e}; B's translation changes them by up to "
                   f"{f['dT_translation']:.1e} / {f['dH_translation']:.1e} of the value"
-                  + (" -- a diagnostic floor (rhs._fill_outputs: v_B . X_N, r_B x X_N with "
+                  + (" -- a diagnostic floor (effectors/hub.outputs: v_B . X_N, r_B x X_N with "
                      "X_N a difference that is 0 without flow), not integration error"
                      if floor_seen else " (none: exact without flow)")]
     lines += [""] + headline(case, rows, floor)
     if "rhs_cost" in p_meta:
         c = p_meta["rhs_cost"]
-        lines += ["", "one RHS evaluation of the GPS case (rhs.dynamics): "
+        lines += ["", "one RHS evaluation of the GPS case (dynamics.dynamics): "
                   f"{c['numba_loop'] * 1e6:.2f} us inside numba (jitted loop, N = 50000, best of "
                   "20); from Python: "
                   f"{c['python_rhs'] * 1e6:.2f} us (jitted rhs wrapper), "

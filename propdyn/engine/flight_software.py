@@ -26,7 +26,7 @@ others, so the torque delivered then falls short of the command.
 
 **Prescribed pointing (no `[control]`).** A burn that names its pointing gets it exactly, as
 orbit tools assume: while the burn is on (its ramp-down included) the attitude is *slaved* to
-the burn's reference frame at every instant (rhs.slaved_dynamics, issue 13): sigma_BN,
+the burn's reference frame at every instant (dynamics.slaved_dynamics, issue 13): sigma_BN,
 omega_BN and omegadot are those of R (omega_RN from B's true acceleration, omegadot along the
 path), the rotational state is not integrated, and it is set to R's at each segment end, so
 the body leaves the burn with R's attitude and rate. The torque an ideal attitude system
@@ -61,6 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from propdyn.engine.effectors.hub import O, X
 from propdyn.engine.gnc.feedback import limit_torque, mrp_feedback, tracking_errors
 from propdyn.engine.gnc.force_mapping import ThrusterForceMapping, uncontrollable_axes
 from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_to_dcm
@@ -68,17 +69,20 @@ from propdyn.engine.gnc.references import (
     constant_spin, fixed_direction, hill_frame, inertial_hold, rotation_dcm, velocity_aligned,
 )
 from propdyn.engine.integrate import outputs
+from propdyn.engine.layout import Field
 from propdyn.engine.model import POINT_FIXED, POINT_FREE, POINT_VELOCITY
 from propdyn.scenarios.errors import Problem, ScenarioError
 
 DETUMBLE_RATE = math.radians(0.1)  # [rad/s] |omega_BN| of a de-tumbled spacecraft
 
-CONTROL_SERIES = (  # (name, shape, units, description), in the order of `held_row`
-    ("control/sigma_BR", (3,), "-", "MRP attitude error of B relative to the reference R (held)"),
-    ("control/omega_BR_B", (3,), "rad/s", "rate error omega_BN - omega_RN, body frame (held)"),
-    ("control/torque_B", (3,), "N m", "commanded control torque (eq. 63, limited), body frame"),
-    ("control/torque_mapped_B", (3,), "N m",
-     "torque about C(0) of the thrusts commanded (after saturation), body frame"),
+CONTROL_SERIES = (  # appended to every row of a run with [control], in the order of `held_row`
+    Field("control/sigma_BR", (3,), "-",
+          "MRP attitude error of B relative to the reference R (held)"),
+    Field("control/omega_BR_B", (3,), "rad/s",
+          "rate error omega_BN - omega_RN, body frame (held)"),
+    Field("control/torque_B", (3,), "N m", "commanded control torque (eq. 63, limited), body frame"),
+    Field("control/torque_mapped_B", (3,), "N m",
+          "torque about C(0) of the thrusts commanded (after saturation), body frame"),
 )
 
 
@@ -148,7 +152,7 @@ def compile_flight_software(scenario, kernel, thruster_names, ramp_times, r_CB_B
 
 
 def _pointing(burn, j, kernel, ramp_times) -> Pointing:
-    RP = thrust_alignment(-kernel.thr_exhaust_B[j])
+    RP = thrust_alignment(-kernel.thrusters.exhaust_B[j])
     sigma_PN = None
     if burn.direction_N is not None:
         sigma_PN = fixed_direction(np.asarray(burn.direction_N, dtype=float))[0]
@@ -158,11 +162,11 @@ def _pointing(burn, j, kernel, ramp_times) -> Pointing:
 
 def _control_law(control, kernel, names, ramp_times, r_CB_B0, source) -> ControlLaw:
     idx = np.array([names.index(n) for n in control.thrusters], dtype=np.int64)
-    max_thrust = kernel.thr_max_flow[idx] * kernel.thr_exhaust_speed[idx]
+    max_thrust = kernel.thrusters.max_flow[idx] * kernel.thrusters.exhaust_speed[idx]
     mapping = None
     if len(idx):
-        r = kernel.thr_r_NB_B[idx] - r_CB_B0
-        g = -kernel.thr_exhaust_B[idx]
+        r = kernel.thrusters.r_NB_B[idx] - r_CB_B0
+        g = -kernel.thrusters.exhaust_B[idx]
         _check_torque_axes(r, g, list(control.thrusters), source)
         mapping = ThrusterForceMapping(r, g, max_thrust)
     omega = None if control.omega_RN_N is None else np.asarray(control.omega_RN_N, dtype=float)
@@ -251,7 +255,7 @@ class FlightSoftware:
 
     def __init__(self, model):
         self.spec: FlightSoftwareSpec | None = getattr(model, "flight_software", None)
-        self.n_thr = model.kernel.n_thr
+        self.n_thr = model.kernel.thrusters.n
         self.duration = model.duration
         self.law = self.spec.law if self.spec else None
         self.ticks = self._tick_times()
@@ -269,7 +273,7 @@ class FlightSoftware:
 
     # -- schedule
     def _tick_times(self) -> np.ndarray:
-        if self.law is None:  # prescribed pointing has no ticks: it is slaved (rhs.py)
+        if self.law is None:  # prescribed pointing has no ticks: it is slaved (dynamics.py)
             return np.zeros(0)
         n = int(math.ceil(self.duration / self.law.period))
         ticks = np.arange(n) * self.law.period
@@ -305,7 +309,7 @@ class FlightSoftware:
             self.i_tick += 1
         pointing = self._active_pointing(t)
         a_N = acceleration(x) if _needs_acceleration(self.law, pointing) else None
-        r_N, v_N = x[0:3], x[3:6]
+        r_N, v_N = x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3]
         if pointing is not None:
             sigma_RN, omega_RN_N = pointing_reference(pointing, r_N, v_N, a_N)
         elif self.law is not None:
@@ -333,7 +337,8 @@ class FlightSoftware:
 
     def _control(self, t, x, sigma_RN, omega_RN_N) -> None:
         law = self.law
-        self.sigma_BR, self.omega_BR_B = tracking_errors(x[6:9], x[9:12], sigma_RN, omega_RN_N)
+        self.sigma_BR, self.omega_BR_B = tracking_errors(
+            x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], sigma_RN, omega_RN_N)
         u_free = mrp_feedback(self.sigma_BR, self.omega_BR_B, law.K, law.P)
         u = u_free if law.max_torque is None else limit_torque(u_free, law.max_torque)
         self.torque_B = u
@@ -474,7 +479,7 @@ class HeldOutputWriter:
             times, rows = times[:-1], rows[:-1]
         if not len(times):
             return
-        self.fsw.observe(times, rows[:, 9:12])
+        self.fsw.observe(times, rows[:, O.omega_BN_B:O.omega_BN_B + 3])
         held = self.fsw.held_row()
         if len(held):
             rows = np.hstack([rows, np.broadcast_to(held, (len(rows), len(held)))])

@@ -32,7 +32,9 @@ from propdyn.scenarios.field_paths import (  # noqa: F401  (re-exported for olde
     parse_field_path,
 )
 
-G0 = 9.80665  # [m/s^2] standard gravity, in every Isp relation
+from propdyn.engine.formulas import (  # noqa: F401 - stated once, pure Python
+    G0, TANK_MODELS, cylinder_full_mass, max_mass_flow, sphere_full_mass,
+)
 
 UNIT_TOLERANCE = 1e-6  # unit vectors and orthonormal frames, as the format promises
 SYMMETRY_TOLERANCE = 1e-9  # relative to the largest entry of the matrix
@@ -402,7 +404,7 @@ class EmptyingTank(TankBase):
 
     @property
     def full_mass(self) -> float:
-        return self.density * 4.0 / 3.0 * math.pi * self.radius**3
+        return sphere_full_mass(self.radius, self.density)
 
     @model_validator(mode="after")
     def _not_overfilled(self) -> EmptyingTank:
@@ -424,7 +426,7 @@ class CentrifugalBurnTank(TankBase):
 
     @property
     def full_mass(self) -> float:
-        return self.density * math.pi * self.radius**2 * 2.0 * self.half_height
+        return cylinder_full_mass(self.radius, self.half_height, self.density)
 
     @model_validator(mode="after")
     def _not_overfilled(self) -> CentrifugalBurnTank:
@@ -443,8 +445,6 @@ Tank = Annotated[
           CentrifugalBurnTank],
     Field(discriminator="model"),
 ]
-TANK_MODELS = ("constant_volume", "constant_density", "emptying", "uniform_burn",
-               "centrifugal_burn")
 
 
 # ----------------------------------------------------------------------- thrusters, burns
@@ -468,7 +468,7 @@ class Thruster(StrictModel):
     @property
     def max_mass_flow(self) -> float:
         """[kg/s] outflow at full throttle: thrust = isp g0 mass_flow."""
-        return self.thrust / (self.isp * G0)
+        return max_mass_flow(self.thrust, self.isp)
 
     @model_validator(mode="after")
     def _ramp_time_iff_ramping(self) -> Thruster:
