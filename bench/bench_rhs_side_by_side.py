@@ -9,12 +9,19 @@ different N is the cost of N evaluations, repeatable on a shared machine):
     python bench/bench_rhs_side_by_side.py [--repeat 15]
     valgrind --tool=callgrind --callgrind-out-file=/dev/null python \
         bench/bench_rhs_side_by_side.py --loops 200000 --case gps-slosh
+
+`--allocations` counts numba's heap allocations per evaluation instead (NUMBA_NRT_STATS):
+an exact, load-independent figure.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+
+if "--allocations" in sys.argv:
+    os.environ["NUMBA_NRT_STATS"] = "1"  # before numba is imported
 import time
 from pathlib import Path
 
@@ -58,6 +65,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=15)
     parser.add_argument("--loops", type=int, default=None)
     parser.add_argument("--case", default=None)
+    parser.add_argument("--allocations", action="store_true")
     args = parser.parse_args()
     all_cases = cases()
     for name, (model, t0, t1) in all_cases.items():
@@ -67,6 +75,14 @@ def main() -> None:
         x = model.x0.copy()
         t = 0.5 * (t0 + t1)
         _rhs_loop(10, t, x, model.kernel, seg)
+        if args.allocations:
+            from numba.core.runtime import rtsys
+            n = 1000
+            before = rtsys.get_allocation_stats().alloc
+            _rhs_loop(n, t, x, model.kernel, seg)
+            per = (rtsys.get_allocation_stats().alloc - before) / n
+            print(f"{propdyn.__file__}: {name}: {per:.1f} heap allocations per evaluation")
+            continue
         if args.loops is not None:
             _rhs_loop(args.loops, t, x, model.kernel, seg)
             continue

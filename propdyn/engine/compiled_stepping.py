@@ -3,7 +3,7 @@
 Why not scipy's stepper here: the right-hand side costs a few microseconds, and scipy's
 Python-level step (tens of microseconds) and per-call dispatch would dominate. This is the
 same algorithm as scipy.integrate.DOP853 (Hairer's DOP853: the coefficient tables are
-scipy's own, imported, not copied; the step-size control, error norm, initial step and
+scipy's own, copied as constants in dop853_coefficients.py and tested equal to scipy's; the step-size control, error norm, initial step and
 dense output follow scipy's `RungeKutta._step_impl`, `DOP853._estimate_error_norm`,
 `select_initial_step` and `Dop853DenseOutput`), run in nopython mode. A test checks it
 against scipy's stepper step by step.
@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.integrate._ivp import dop853_coefficients as _dop
 
+from propdyn.engine import dop853_coefficients as _dop  # scipy's tables, copied (no import)
 from propdyn.engine.dynamics import dynamics
 from propdyn.engine.effectors.hub import short_attitude
 from propdyn.engine.effectors.pendulums import switch_frames

@@ -38,15 +38,18 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
     In a burn with prescribed pointing (seg.point_mode) the attitude is slaved to the
     burn's reference (`slaved_dynamics`); otherwise every state is integrated."""
     if seg.point_mode == POINT_FREE:  # (omegadot_in and aux unused: any float array)
-        coupled(t, x, m, seg, xdot, out, want_out, False, xdot, xdot)
+        coupled(t, x, m, seg, xdot, out, want_out, xdot, xdot)
     else:
         slaved_dynamics(t, x, m, seg, xdot, out, want_out, np.zeros(AUX_SIZE))
 
 
 @njit(cache=True)
-def coupled(t, x, m, seg, xdot, out, want_out, prescribed, omegadot_in, aux):
-    """The coupled dynamics. With `prescribed`, omegadot is `omegadot_in` (the attitude is
-    slaved) and `aux` receives what slaved_dynamics needs (effectors/pointing.py)."""
+def coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
+    """The coupled dynamics. In a segment with prescribed pointing, omegadot is
+    `omegadot_in` (the attitude is slaved) and `aux` receives what slaved_dynamics needs
+    (effectors/pointing.py). (Decided from the segment, not by a literal argument: one
+    compiled specialization less of the largest kernel.)"""
+    prescribed = seg.point_mode != POINT_FREE
     at, hb, tk, thr, pend = m.at, m.hub, m.tanks, m.thrusters, m.pendulums
     A, P_B, w = seg.A, seg.pend_P_B, seg.work
     fl, td, pd, mp, system = w.fl, w.td, w.pd, w.mp, w.system  # filled in place
@@ -134,14 +137,14 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
     if seg.point_mode == POINT_FIXED:
         y[sig:sig + 3] = dcm_to_mrp(seg.point_R)
         y[om:om + 3] = 0.0
-        coupled(t, y, m, seg, xdot, out, want_out, True, np.zeros(3), aux)
+        coupled(t, y, m, seg, xdot, out, want_out, np.zeros(3), aux)
     else:
         r, v = x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3]
         g_B = gravity_acceleration(g.model, g.mu, g.j2, g.r_eq, r)
         BN, w_N = slaved_attitude(x, seg, g_B)
         y[sig:sig + 3] = dcm_to_mrp(BN)
         y[om:om + 3] = mv(BN, w_N)
-        coupled(t, y, m, seg, xdot, out, False, True, np.zeros(3), aux)
+        coupled(t, y, m, seg, xdot, out, False, np.zeros(3), aux)
         a_N = xdot[X.v_BN_N:X.v_BN_N + 3].copy()
         BN, w_N = slaved_attitude(x, seg, a_N)
         w_B = mv(BN, w_N)
@@ -160,7 +163,7 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
         y[sig:sig + 3] = dcm_to_mrp(BN)
         y[om:om + 3] = w_B
         aux[:] = 0.0
-        coupled(t, y, m, seg, xdot, out, want_out, True, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
+        coupled(t, y, m, seg, xdot, out, want_out, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
     for a in range(3):
         xdot[sig + a] = 0.0
         xdot[om + a] = 0.0

@@ -16,13 +16,18 @@ from typing import Callable
 
 import numpy as np
 from numba import njit
-from scipy.integrate import DOP853, RK45
 
 from propdyn import run_control
 from propdyn.engine.dynamics import dynamics
 from propdyn.engine.effectors.hub import short_attitude, X
 
-STEPPERS = {"dop853": DOP853, "rk45": RK45}
+
+
+def _stepper(method: str):
+    """scipy's stepper class, imported only when a run uses it (issue 12: start-up)."""
+    from scipy.integrate import DOP853, RK45
+    return {"dop853": DOP853, "rk45": RK45}[method]
+
 # RHS evaluations per attempted step and per dense-output call of scipy's steppers
 _STAGES = {"dop853": (12, 3), "rk45": (6, 0)}
 
@@ -80,7 +85,7 @@ def advance_adaptive(
     """Integrate from t0 to t1 (or to the first step after which needs_restart); samples
     at `sample_times` in (t0, t_reached] are passed to on_sample. Returns (t, x)."""
     fun = lambda t, y: rhs(t, y, model, seg)  # noqa: E731 - scipy wants f(t, y)
-    stepper = STEPPERS[settings.method](fun, t0, x0, t1, rtol=settings.rtol, atol=settings.atol,
+    stepper = _stepper(settings.method)(fun, t0, x0, t1, rtol=settings.rtol, atol=settings.atol,
                                         max_step=settings.max_step,
                                         first_step=None if first_step is None
                                         else min(first_step, t1 - t0))

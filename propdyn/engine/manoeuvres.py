@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from propdyn.engine.model import GRAVITY_NONE
 from propdyn.engine.orbits import rv_to_elements
@@ -181,6 +180,8 @@ def hohmann_delta_v(mu: float, r1: float, r2: float, plane_1: float, plane_2: fl
 
 def optimal_split_delta_v(mu: float, r1: float, r2: float, plane: float) -> float:
     """hohmann_delta_v minimised over the split of the plane change `plane` [rad]."""
+    from scipy.optimize import minimize_scalar  # only for a transfer's summary (start-up)
+
     if plane == 0.0:
         return hohmann_delta_v(mu, r1, r2, 0.0, 0.0)
     best = minimize_scalar(lambda p1: hohmann_delta_v(mu, r1, r2, p1, plane - p1),

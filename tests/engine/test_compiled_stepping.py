@@ -67,3 +67,30 @@ def test_small_buffer_gives_the_same_run():
         sim.CHUNK = original
     assert len(small.time) == len(full.time)
     np.testing.assert_allclose(small["hub/omega_BN_B"], full["hub/omega_BN_B"], rtol=1e-9)
+
+
+def test_dop853_tables_are_scipys():
+    """The copied coefficient tables (imported without scipy) are scipy's, entry for entry."""
+    from scipy.integrate._ivp import dop853_coefficients as scipy_tables
+
+    from propdyn.engine import dop853_coefficients as tables
+
+    for name in ("A", "B", "C", "D", "E3", "E5"):
+        ours, theirs = getattr(tables, name), getattr(scipy_tables, name)
+        assert ours.dtype == theirs.dtype and ours.shape == theirs.shape, name
+        assert np.array_equal(ours, theirs), name
+    for name in ("N_STAGES", "N_STAGES_EXTENDED", "INTERPOLATOR_POWER"):
+        assert getattr(tables, name) == getattr(scipy_tables, name), name
+
+
+def test_engine_import_leaves_scipy_integrate_and_optimize_unloaded():
+    """Importing the engine (what every `propdyn run` does) loads neither scipy.integrate nor
+    scipy.optimize: they cost 0.1-0.4 s and only the RK45 path, a transfer's summary and the
+    force mapping need them (issue 12)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, propdyn.engine.simulate, propdyn.engine.compiled_stepping; "
+            "print(sorted(m for m in ('scipy.integrate', 'scipy.optimize') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

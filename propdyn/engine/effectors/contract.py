@@ -78,7 +78,7 @@ def new_system() -> System:
     return System(np.zeros((6, 6)), np.zeros(6))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def zero_sums(mp, system):
     """The accumulators of one evaluation, zeroed in place (they live in the workspace)."""
     mp.v[:] = 0.0
@@ -88,14 +88,14 @@ def zero_sums(mp, system):
     system.f[:] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def zero_momenta(mom):
     mom.P[:] = 0.0
     mom.H[:] = 0.0
     mom.T[:] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rigid_terms(mp, body, system):
     """The rigid effectors' terms from their summed mass properties (docs/engine.md):
     A += m 1, B += -[q~], C += [q~], D += I_B,

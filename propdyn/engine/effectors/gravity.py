@@ -52,7 +52,7 @@ def gravity_potential(model, mu, j2, r_eq, r_N):
     return phi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def at_centre_of_mass(grav, r_BN_N, BN, q, m_sc):
     """r_CN_N = r_BN_N + [NB] q / m and g(r_CN_N): gravity evaluated at C (docs/engine.md)."""
     c0, c1, c2 = tmtv(BN, q[0] / m_sc, q[1] / m_sc, q[2] / m_sc)

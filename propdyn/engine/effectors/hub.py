@@ -71,7 +71,7 @@ def _inertia_about_B(hub):
     return Ih
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_properties(hub, mp):
     """Rigid and of constant mass: m, q = m r_Bc (eq. 16), I_B (eq. 44); no rates."""
     Ih = _inertia_about_B(hub)
@@ -91,14 +91,14 @@ def momentum(hub, body, mom):
     mom.T[0] += 0.5 * (body.omega @ Ih_w)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def held_commands(force_B, torque_B, system):
     """Ideal control force and torque held over the segment, applied to the hub."""
     add3(system.f, 0, 1.0, force_B[0], force_B[1], force_B[2])
     add3(system.f, 3, 1.0, torque_B[0], torque_B[1], torque_B[2])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def derivatives(x, body, sol, g_N, xdot):
     """r' = v; v' = [NB] a_B + g(r_C) (gravity at C, docs/engine.md); sigma' (eq. 65 of
     seed 000's MRP kinematics); omega' from the solve."""

@@ -314,7 +314,7 @@ def new_data(n: int) -> PendulumData:
                         np.zeros((n, 3)), np.zeros((n, COEF_SIZE)))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def state(x, pend, at, P_B, td, pd):
     """Fills pd: masses (a pendulum with a tank carries a fixed share of its propellant),
     r, r'; the coefficients zeroed (a drained pendulum keeps 0)."""
@@ -348,7 +348,7 @@ def coupled_terms(x, pend, at, P_B, pd, body, system):
                                          system.f)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_properties(x, pend, at, P_B, pd, mp):
     for k in range(pend.n):
         mk = pd.mass[k]
@@ -371,7 +371,7 @@ def momentum(x, pend, at, P_B, pd, body, mom):
                                   P_B[k], body.omega, mom.P, mom.H, mom.T)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def derivatives(x, pend, at, pd, td, sol, xdot):
     """Angles' rates, and (phi_ddot, theta_ddot) from the solved a_B, omegadot (eqs. 67-68);
     a pendulum drained with its tank freezes."""

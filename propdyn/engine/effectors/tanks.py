@@ -144,7 +144,7 @@ def momentum(tk, td, body, mom):
         mom.T[0] += 0.5 * (omega @ Iw) + 0.5 * mr * (v @ v)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def derivatives(tk, at, td, xdot):
     for i in range(tk.n):
         xdot[at.i_tank + i] = td.mdot[i]

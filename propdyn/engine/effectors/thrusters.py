@@ -62,7 +62,7 @@ def new_data(n: int) -> Flows:
     return Flows(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3)))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def state(t, thr, t0, thr_a, thr_b, A, fl):
     """Per nozzle: `nu`, the flow each unit share of [A] delivers, and the outflow
     `mu = nu * feed`, feed = sum of the live shares: a nozzle loses the feed of an empty
@@ -112,7 +112,7 @@ def coupled_terms(thr, fl, body, system):
                  rn2 * w2 - n2 * rnw + J2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def derivatives(x, thr, at, fl, body, m_sc, xdot):
     """What leaves through each nozzle exit: exit velocity v_B + [NB](w x r_N + c e),
     momentum and angular momentum about N at the exit centre, plus the exit disc's spin

@@ -31,13 +31,13 @@ Deviations from the seed, each needed for a correct answer on an arbitrary layou
 - Saturation: when a thrust exceeds its maximum the whole vector is scaled down until none
   does. Torque and net force keep their direction and shrink together; no thruster is
   re-planned, so a request another thrust set could still meet is also scaled.
-Plain numpy/scipy: it runs at the flight-software rate, outside the right-hand side.
+Plain numpy/scipy: it runs at the flight-software rate, outside the right-hand side
+(scipy's nnls is imported where it is called: a run without [control] never loads it).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import nnls
 
 _FUEL_WEIGHT = 1e-10  # tie-break weight on |F|^2 while finding the active set (normalised)
 _TORQUE_WEIGHT = 1e3  # penalty weight of the torque equality in the method of multipliers
@@ -78,6 +78,7 @@ def torque_directions(r_NB_B, g_B):
 
 
 def _pure_torque_possible(A, b):
+    from scipy.optimize import nnls
     return nnls(A, b)[1] <= _FEASIBLE_TOL
 
 
@@ -131,6 +132,7 @@ def _least_net_force(A, G, b):
 
 def _least_net_force_unit(A, G, b):
     """`_least_net_force` for |b| = 1, so that the tolerances are relative."""
+    from scipy.optimize import nnls
     P = A.shape[1]
     n = A.shape[0]
     E = np.vstack([_TORQUE_WEIGHT * A, G, np.sqrt(_FUEL_WEIGHT) * np.eye(P)])
