@@ -26,8 +26,9 @@ def _no_pending_stop():
 
 def long_coast(integrator: str = "dop853") -> dict:
     """A tumbling rigid body for 1e9 s with one sample every 1e8 s: without bounded calls
-    the compiled loop would not return to Python for minutes."""
-    extra = {"step": 0.05} if integrator == "rk4" else {}
+    the compiled loop would not return to Python for minutes. (RK4 at 0.5 s: 2e9 steps,
+    within the schema's bound of 1e10 steps.)"""
+    extra = {"step": 0.5} if integrator == "rk4" else {}
     doc = free_space(1e9, integrator=integrator, output_interval=1e8, **extra)
     doc["initial"]["attitude"]["omega_BN_B"] = [0.3, -0.2, 0.5]
     return doc
