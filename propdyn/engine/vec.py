@@ -71,11 +71,16 @@ def congruence_into(C, X, scale, out):
 
 @njit(cache=True)
 def solve_dense(M, f):
-    """Solve M x = f (small, dense) by Gaussian elimination with partial pivoting, in place
-    on copies; raises on a singular system."""
-    n = f.shape[0]
-    A = M.copy()
-    b = f.copy()
+    """Solve M x = f (small, dense) by Gaussian elimination with partial pivoting, on
+    copies; raises on a singular system."""
+    return solve_in_place(M.copy(), f.copy())
+
+
+@njit(cache=True)
+def solve_in_place(A, b):
+    """solve_dense without the copies: A is destroyed and b becomes the solution (returned);
+    for a workspace system that is rebuilt at every evaluation."""
+    n = b.shape[0]
     for k in range(n):
         p = k
         big = abs(A[k, k])
@@ -95,13 +100,12 @@ def solve_dense(M, f):
                 for j in range(k, n):
                     A[i, j] -= factor * A[k, j]
                 b[i] -= factor * b[k]
-    x = np.empty(n)
-    for i in range(n - 1, -1, -1):
+    for i in range(n - 1, -1, -1):  # back-substitution, the solution into b
         s = b[i]
         for j in range(i + 1, n):
-            s -= A[i, j] * x[j]
-        x[i] = s / A[i, i]
-    return x
+            s -= A[i, j] * b[j]
+        b[i] = s / A[i, i]
+    return b
 
 
 # ---- allocation-free forms for the hot loops: 3-vectors as tuples (kept on the stack)

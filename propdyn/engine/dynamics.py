@@ -1,0 +1,182 @@
+"""The hot kernel: state derivative of the whole spacecraft, and the diagnostics it implies.
+
+`dynamics` only orchestrates (docs/engine.md): each effector kind, in its own module under
+effectors/, adds its mass properties, its terms of the coupled system
+    [A B; C D] [a_B; omegadot] = [f_trans; f_rot]
+(translation eqs. 26/29, rotation eq. 55, back-substitution form), its state derivatives,
+its momentum and its outputs, through named tuples (effectors/contract.py). The hub solves;
+gravity acts at the centre of mass C and is added afterwards. Each role gets only its own
+parameters (`m.tanks`, ...) and offsets (`m.at`): passing the whole model to every call
+would cost a reference count per array per call.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from propdyn.engine.effectors import (
+    flow_lines, gravity, hub, pendulums, pointing, tanks, thrusters,
+)
+from propdyn.engine.effectors.contract import (
+    M, MDOT, Q, Body, rigid_terms, zero_momenta, zero_sums,
+)
+from propdyn.engine.effectors.gravity import gravity_acceleration
+from propdyn.engine.effectors.hub import X
+from propdyn.engine.effectors.pointing import (
+    A_F, A_FDOT, A_M, A_MDOT, A_OMEGA, A_R_C, A_SIGMA, AUX_SIZE, POINT_FIXED, POINT_FREE,
+    SLAVE_DT, slaved_attitude,
+)
+from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_to_dcm
+from propdyn.engine.model import MASS_MODEL_FULL
+from propdyn.engine.vec import cross, mtv, mv, solve_in_place
+
+
+@njit(cache=True)
+def dynamics(t, x, m, seg, xdot, out, want_out):
+    """xdot = f(t, x); when `want_out`, also fill the diagnostics row `out` (layout.py).
+    In a burn with prescribed pointing (seg.point_mode) the attitude is slaved to the
+    burn's reference (`slaved_dynamics`); otherwise every state is integrated."""
+    if seg.point_mode == POINT_FREE:  # (omegadot_in and aux unused: any float array)
+        coupled(t, x, m, seg, xdot, out, want_out, xdot, xdot)
+    else:
+        slaved_dynamics(t, x, m, seg, xdot, out, want_out, np.zeros(AUX_SIZE))
+
+
+@njit(cache=True)
+def coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
+    """The coupled dynamics. In a segment with prescribed pointing, omegadot is
+    `omegadot_in` (the attitude is slaved) and `aux` receives what slaved_dynamics needs
+    (effectors/pointing.py). (Decided from the segment, not by a literal argument: one
+    compiled specialization less of the largest kernel.)"""
+    prescribed = seg.point_mode != POINT_FREE
+    at, hb, tk, thr, pend = m.at, m.hub, m.tanks, m.thrusters, m.pendulums
+    A, P_B, w = seg.A, seg.pend_P_B, seg.work
+    fl, td, pd, mp, system = w.fl, w.td, w.pd, w.mp, w.system  # filled in place
+    body = Body(x[X.omega_BN_B:X.omega_BN_B + 3], mrp_to_dcm(x[X.sigma_BN:X.sigma_BN + 3]),
+                m.mass_model == MASS_MODEL_FULL)
+    # (a kind with no instance is skipped: each array a call passes costs a reference count)
+    if thr.n:
+        thrusters.state(t, thr, seg.t0, seg.thr_a, seg.thr_b, A, fl)  # nozzle outflows
+    if tk.n:
+        tanks.state(x, tk, at, A, fl, td)  # fuel bodies
+    if pend.n:
+        pendulums.state(x, pend, at, P_B, td, pd)  # slosh masses
+    flows = thr.n > 0 and tk.n > 0
+
+    # mass properties: the rigid effectors' terms follow from their sums (contract.py)
+    zero_sums(mp, system)
+    hub.mass_properties(hb, mp)
+    if tk.n:
+        tanks.mass_properties(tk, td, body, mp)
+    rigid_terms(mp, body, system)
+    # the other effectors' own terms of the coupled system
+    if pend.n:
+        pendulums.coupled_terms(x, pend, at, P_B, pd, body, system)
+        pendulums.mass_properties(x, pend, at, P_B, pd, mp)
+    if flows:
+        flow_lines.coupled_terms(tk, pend, thr, A, fl, td, pd, body, system)
+    if thr.n:
+        thrusters.coupled_terms(thr, fl, body, system)
+    hub.held_commands(seg.force_B, seg.torque_B, system)
+
+    # solve for the non-gravitational acceleration of B and omegadot; gravity at C
+    if prescribed:
+        sol = pointing.solve_slaved(system, omegadot_in, aux)
+    else:
+        sol = solve_in_place(system.M, system.f)  # (the system is rebuilt at every call)
+    m_sc = mp.s[M]
+    g_N, r_CN_N = gravity.at_centre_of_mass(m.gravity, x[X.r_BN_N:X.r_BN_N + 3], body.BN,
+                                            mp.v[Q], m_sc)
+    if prescribed:
+        pointing.record(thr, fl, m_sc, mp.s[MDOT], r_CN_N, aux)
+
+    hub.derivatives(x, body, sol, g_N, xdot)
+    if tk.n:
+        tanks.derivatives(tk, at, td, xdot)
+    if pend.n:
+        pendulums.derivatives(x, pend, at, pd, td, sol, xdot)
+    thrusters.derivatives(x, thr, at, fl, body, m_sc, xdot)  # zeroes the exhaust block
+
+    if want_out:
+        mom = w.mom
+        zero_momenta(mom)
+        hub.momentum(hb, body, mom)
+        if tk.n:
+            tanks.momentum(tk, td, body, mom)
+        if pend.n:
+            pendulums.momentum(x, pend, at, P_B, pd, body, mom)
+        if flows:
+            flow_lines.momentum(tk, pend, thr, A, fl, td, pd, mom)
+        X_B = thrusters.outflow_moment(thr, fl, mp.v[Q] / m_sc)
+        P_exh, H_exh = thrusters.exhaust_momenta(x, at)
+        hub.outputs(x, body, mp, mom, X_B, r_CN_N, gravity.potential_per_mass(m.gravity, r_CN_N),
+                    P_exh, H_exh, out)
+        tanks.outputs(x, tk, at, td, out)
+        thrusters.outputs(x, thr, at, fl, out)
+        pendulums.outputs(x, pend, at, pd, out)
+        pointing.outputs(at, aux, prescribed, out)
+
+
+@njit(cache=True)
+def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
+    """Prescribed pointing (issue 13): while the burn is on, sigma_BN, omega_BN and
+    omegadot are those of the reference frame at every instant; the rotational state is
+    not integrated (its derivative is 0; the caller sets it to the reference at the
+    segment's end, `slaved_state`). Along the velocity, omega needs B's acceleration a_N,
+    which depends (weakly: jet Coriolis, omega x (omega x c)) on omega: one pass with
+    a_N = gravity at B, whose error in omega is of the non-thrust part of a_N only (thrust
+    along e1 turns no axis), then the final pass with the a_N it gives (the fixed point's
+    contraction is ~1e-6). omegadot_N: central difference of omega_PN(r, v, a) along
+    r' = v, v' = a, a' = j over +-SLAVE_DT, with the jerk j = G(r_C) v + d/dt(F_N / m)
+    (gravity gradient along v, the thrust's rate and turning; the rates of the small
+    non-thrust accelerations left out)."""
+    g = m.gravity
+    y = x.copy()
+    sig, om = X.sigma_BN, X.omega_BN_B
+    if seg.point_mode == POINT_FIXED:
+        y[sig:sig + 3] = dcm_to_mrp(seg.point_R)
+        y[om:om + 3] = 0.0
+        coupled(t, y, m, seg, xdot, out, want_out, np.zeros(3), aux)
+    else:
+        r, v = x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3]
+        g_B = gravity_acceleration(g.model, g.mu, g.j2, g.r_eq, r)
+        BN, w_N = slaved_attitude(x, seg, g_B)
+        y[sig:sig + 3] = dcm_to_mrp(BN)
+        y[om:om + 3] = mv(BN, w_N)
+        coupled(t, y, m, seg, xdot, out, False, np.zeros(3), aux)
+        a_N = xdot[X.v_BN_N:X.v_BN_N + 3].copy()
+        BN, w_N = slaved_attitude(x, seg, a_N)
+        w_B = mv(BN, w_N)
+        # jerk: gravity gradient at C along v, and d/dt of the thrust acceleration F_N / m
+        r_C = aux[A_R_C:A_R_C + 3].copy()
+        h = SLAVE_DT
+        g_p = gravity_acceleration(g.model, g.mu, g.j2, g.r_eq, r_C + h * v)
+        g_m = gravity_acceleration(g.model, g.mu, g.j2, g.r_eq, r_C - h * v)
+        m_sc, mdot_sc = aux[A_M], aux[A_MDOT]
+        F_B, Fdot_B = aux[A_F:A_F + 3].copy(), aux[A_FDOT:A_FDOT + 3].copy()
+        a_ng_B = mv(BN, a_N - gravity_acceleration(g.model, g.mu, g.j2, g.r_eq, r_C))
+        jd_B = Fdot_B / m_sc - F_B * (mdot_sc / (m_sc * m_sc)) + cross(w_B, a_ng_B)
+        j_N = (g_p - g_m) / (2.0 * h) + mtv(BN, jd_B)
+        _, w_p = slaved_attitude(np.concatenate((r + h * v, v + h * a_N)), seg, a_N + h * j_N)
+        _, w_m = slaved_attitude(np.concatenate((r - h * v, v - h * a_N)), seg, a_N - h * j_N)
+        y[sig:sig + 3] = dcm_to_mrp(BN)
+        y[om:om + 3] = w_B
+        aux[:] = 0.0
+        coupled(t, y, m, seg, xdot, out, want_out, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
+    for a in range(3):
+        xdot[sig + a] = 0.0
+        xdot[om + a] = 0.0
+        aux[A_SIGMA + a] = y[sig + a]
+        aux[A_OMEGA + a] = y[om + a]
+
+
+@njit(cache=True)
+def slaved_state(t, x, m, seg):
+    """x with its rotational state set to the slaved one (at a segment's end)."""
+    aux = np.zeros(AUX_SIZE)
+    slaved_dynamics(t, x, m, seg, np.empty_like(x), np.empty(0), False, aux)
+    y = x.copy()
+    y[X.sigma_BN:X.sigma_BN + 3] = aux[A_SIGMA:A_SIGMA + 3]
+    y[X.omega_BN_B:X.omega_BN_B + 3] = aux[A_OMEGA:A_OMEGA + 3]
+    return y
