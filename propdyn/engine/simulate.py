@@ -7,6 +7,8 @@
 Discontinuities are known before each segment starts: burn on/off and ramp corners, valve
 switches, and the instant a tank runs dry (its mass is a quadratic in time within a segment,
 located in closed form, so a tank stops exactly when empty and no mass goes negative).
+A run with a [control] law adds the ticks and their ramp corners: between two of the
+discontinuities above, the compiled closed loop (compiled_closed_loop.py) runs them all.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 from propdyn.engine.compile import CompiledModel, compile_model
 from propdyn.engine.effectors.pendulums import SWITCH_THETA, Y, switch_frames
 from propdyn import run_control
+from propdyn.engine.compiled_closed_loop import TANK_EMPTY
 from propdyn.engine.compiled_stepping import (
     N_COUNTERS, NOT_FINITE, REACHED_END, STEP_TOO_SMALL, dop853_segment, rk4_segment,
 )
@@ -67,29 +70,21 @@ class _Run:
         self.n_out = k.at.n_out
         self.buffer = np.empty((CHUNK, self.n_out))  # sample rows from the compiled loops
         self.buffer_times = np.empty(CHUNK)
-        self.fsw = FlightSoftware(model)  # [control] ticks, prescribed pointing (none: idle)
+        self.fsw = FlightSoftware(model)  # [control]: fsw.loop; pointed burns: fsw.pointing
         self.ledger = BurnLedger(model)
         self.t = 0.0  # reached so far (for the message of a run that stops)
         self.work = new_workspace(k)  # what every evaluation fills (model.Workspace)
 
-    def flight_software(self, t: float, t_next: float, x: np.ndarray) -> np.ndarray:
-        """At a segment start: burn bookkeeping, then the tick due at t (if any)."""
-        self.ledger.mark(t, x)
-        if not self.fsw.tick_due(t):
-            return x
-        k = self.model.kernel
-        held = self.segment(t, t_next)  # open-loop burns at t+, commands held before the tick
-        return self.fsw.tick(t, x, lambda y: rhs(t, y, k, held)[self.model.layout.V])
-
-    def segment(self, t0: float, t1: float) -> Segment:
+    def segment(self, t0: float, t1: float, shared_frames: bool = False) -> Segment:
+        """The open-loop segment (t0, t1): burns, [A], pendulum frames (the run's own array
+        with `shared_frames`: the closed loop switches them in place), slaved pointing."""
         m = self.model
         a, b = throttles(m.burns, m.ramp_times, m.kernel.thrusters.n, t0, t1)
-        a_ctrl, b_ctrl = self.fsw.throttles(t0, t1)  # held ACS commands (burns win)
         A = mixing_at(m.A0, m.valves, t0)
         A[self.empty, :] = 0.0
         mode, R = self.fsw.pointing(t0, t1)  # prescribed pointing: slaved attitude
-        return Segment(t0, a + a_ctrl, b + b_ctrl, A, self.pend_P_B.copy(),
-                       self.fsw.ideal_torque_B(), np.zeros(3), self.work, mode, R)
+        frames = self.pend_P_B if shared_frames else self.pend_P_B.copy()
+        return Segment(t0, a, b, A, frames, np.zeros(3), np.zeros(3), self.work, mode, R)
 
     def reached(self, t: float) -> None:
         """The scheduled events at or before t have happened."""
@@ -165,22 +160,24 @@ def _stats(run: _Run, wall0: float) -> RunStats:
 
 
 def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
+    if run.fsw.loop is not None:
+        _integrate_closed_loop(run, writer, progress)
+        return
     model = run.model
     k = model.kernel
     x = model.x0.copy()
-    bps = breakpoints(model.burns, model.ramp_times, model.valves, model.duration,
-                      run.fsw.breakpoints())
+    bps = breakpoints(model.burns, model.ramp_times, model.valves, model.duration)
     first_end = bps[1] if len(bps) > 1 else model.duration
-    x = run.flight_software(0.0, first_end, x)
+    run.ledger.mark(0.0, x)
     seg = run.segment(0.0, first_end)
     writer.sample(0.0, outputs(0.0, x, k, seg, run.n_out))
     t = 0.0
     for t_next in bps[1:]:
         while t < t_next:
             run_control.check()
-            x = run.flight_software(t, t_next, x)
+            run.ledger.mark(t, x)
             seg = run.segment(t, t_next)
-            writer.release(t, x, seg)  # a sample at a tick instant: after the tick
+            writer.release(t, x, seg)  # a sample at a pointing start: after the jump
             tau, tank = run.time_to_first_empty(seg, x, t_next - t)
             t_stop = t + tau if tank >= 0 else t_next
             t, x = _advance(run, seg, t, x, t_stop, writer)
@@ -199,6 +196,70 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
     run.ledger.mark(t, x)
     run.ledger.close(t, x)  # burns still on at the end of the run are cut there
     run.reached(t)
+
+
+def _integrate_closed_loop(run: _Run, writer, progress) -> None:
+    """A run with a [control] law: between the open-loop discontinuities (burn corners, valve
+    switches, tanks running dry) the compiled closed loop (compiled_closed_loop) runs every
+    tick and segment; Python is entered once per output block or work budget."""
+    model, loop = run.model, run.fsw.loop
+    x = model.x0.copy()
+    bps = breakpoints(model.burns, model.ramp_times, model.valves, model.duration)
+    counters = np.zeros(N_COUNTERS, dtype=np.int64)
+    scipy_step = _scipy_step(run) if model.settings.method not in ("dop853", "rk4") else None
+    t = 0.0
+    try:
+        for t_next in bps[1:]:
+            base = None  # one Segment per stretch: a resumed call computes what it would have
+            while t < t_next:
+                run_control.check()
+                if base is None:
+                    run.ledger.mark(t, x)
+                    base = run.segment(t, t_next, shared_frames=True)  # open loop, [A], frames
+                if scipy_step is None:
+                    status, t, x, tank = loop.advance(run, base, t, x, t_next, counters,
+                                                      WORK_PER_CALL, writer.block)
+                else:
+                    status, t, x, tank = loop.advance_scipy(run, base, t, x, t_next,
+                                                            scipy_step, writer.block)
+                run.t = t
+                if status == NOT_FINITE:
+                    raise NotFinite(_not_finite_message(run, base, t, x))
+                if status == STEP_TOO_SMALL:
+                    raise StepSizeCollapsed(f"step size collapsed at t = {t:.9g} s")
+                if run.counters.steps + int(counters[1]) > MAX_STEPS:
+                    raise StepSizeCollapsed(f"step budget exceeded ({MAX_STEPS} steps) at "
+                                            f"t = {t:.9g} s: the run is stuck (stiff or unstable)")
+                if status == TANK_EMPTY:
+                    x[model.layout.tanks.start + tank] = 0.0  # exactly empty
+                    run.empty[tank] = True
+                    run.log.append((t, f"tank '{model.tank_names[tank]}' empty"))
+                    base = None  # its rows of [A] are zero from here
+                run.reached(t)
+                if progress is not None:
+                    progress(t, model.duration)
+        run.ledger.mark(t, x)
+        run.ledger.close(t, x)  # burns still on at the end of the run are cut there
+        run.reached(t)
+    finally:
+        run.counters.rhs_evaluations += int(counters[0])
+        run.counters.steps += int(counters[1])
+        run.counters.rejected_steps += int(counters[2])
+        run.frame_switches += int(counters[4])
+        run.segments += int(loop.segments[0])
+
+
+def _scipy_step(run: _Run):
+    """One segment of scipy's RK45 for the closed loop, with the coordinate switches."""
+    model = run.model
+    k = model.kernel
+
+    def step(seg, t0, x, t1, on_sample):
+        t, x = _advance_scipy(run, seg, t0, x, t1, on_sample)
+        shadow_if_long(x)
+        run.frame_switches += switch_frames(x, k, seg, PENDULUM_SWITCH_LIMIT)
+        return t, x
+    return step
 
 
 def scheduled_events(model: CompiledModel) -> list[tuple[float, str]]:
@@ -238,7 +299,8 @@ def _advance(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
     elif model.settings.method == "rk4":
         t, x = _advance_compiled(run, seg, t0, x, t1, writer, adaptive=False)
     else:
-        t, x = _advance_scipy(run, seg, t0, x, t1, writer)
+        t, x = _advance_scipy(run, seg, t0, x, t1, lambda ts, xs: writer.sample(
+            ts, outputs(ts, xs, model.kernel, seg, run.n_out)))
     run.pend_P_B[:] = seg.pend_P_B  # frame switches made inside the compiled loop
     if seg.point_mode != POINT_FREE:  # slaved attitude: the state leaves with the reference's
         x = slaved_state(t, x, model.kernel, seg)
@@ -300,11 +362,11 @@ def _not_finite_message(run: _Run, seg: Segment, t: float, x: np.ndarray) -> str
 
 
 def _advance_scipy(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
-                   writer: "SeriesWriter") -> tuple[float, np.ndarray]:
-    """RK45 through scipy's stepper (a second, independent implementation to compare with)."""
+                   sample) -> tuple[float, np.ndarray]:
+    """RK45 through scipy's stepper (a second, independent implementation to compare with);
+    `sample(t, x)` takes each sample's state."""
     model = run.model
     k = model.kernel
-    sample = lambda ts, xs: writer.sample(ts, outputs(ts, xs, k, seg, run.n_out))  # noqa: E731
     sigma = model.layout.SIGMA
     needs_switch = lambda y: (y[sigma] @ y[sigma] > 1.0  # noqa: E731
                               or (bool(k.pendulums.n) and _any_pendulum_beyond(y, k)))

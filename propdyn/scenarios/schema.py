@@ -564,6 +564,9 @@ class Control(StrictModel):
     thrusters: list[str] = Field(default_factory=list,
                                  description="actuators the mapping may use; empty = ideal torque")
     max_torque: Positive | None = Field(None, description="[N m] per-axis saturation")
+    saturation: Literal["scale", "torque_priority"] = Field(
+        "scale", description="a thrust over its maximum: scale the whole thrust vector down, "
+        "or the thrusts within the limits closest to the torque (torque_priority)")
 
     @model_validator(mode="after")
     def _reference_fields(self) -> Control:

@@ -1,0 +1,365 @@
+"""The closed loop, compiled (issue 11): flight-software ticks inside the stepping loop.
+
+`closed_loop` advances a run with a [control] law from t to t_end, where t_end is the next
+open-loop discontinuity (a burn corner, a valve switch, the end of the run): everything in
+between happens in nopython mode --
+- at each tick t_k = k * period: B's acceleration if the reference needs it (with the
+  commands held before the tick), the tick (gnc/compiled_tick.tick: reference, tracking
+  errors, MRP feedback, force mapping, held throttle targets, saturation count);
+- the segments between ticks and ramp corners (t_k + ramp_time): the open-loop throttles of
+  `base` continued, plus the held controlled throttles (compiled_tick.segment_throttles);
+  each is integrated by the compiled DOP853 / RK4 loop, which restarts its stages at the
+  corner (the RHS is discontinuous there) but keeps its step-size estimate;
+- a tank that runs dry inside a segment (its mass is a quadratic in time there) stops the
+  loop exactly at that instant (status TANK_EMPTY), for the caller to mark it empty;
+- samples: the diagnostics rows go to `buffer`, the held flight-software row
+  (compiled_tick.ROW_SIZE) of each to `held`; a sample at a tick instant shows the state
+  and commands after the tick (right-continuous, as a zero-order hold is).
+It returns to Python when the buffer is full, after about `max_evals` RHS evaluations (so
+that run control can act), before the saturated-spell log could overflow, at t_end, or on a
+failure (the status codes of compiled_stepping).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from propdyn.engine.compiled_stepping import (
+    PAUSED, REACHED_END, _sample_row, dop853_segment, rk4_segment,
+)
+from propdyn.engine.effectors.hub import O, X
+from propdyn.engine.effectors.pendulums import SWITCH_THETA
+from propdyn.engine.gnc.compiled_tick import (
+    N_SPELLS, N_TICKS, SPELL_CAPACITY, ideal_torque, needs_acceleration, segment_throttles, tick,
+)
+from propdyn.engine.integrate import rhs
+from propdyn.engine.model import Segment
+
+TANK_EMPTY = 5  # stopped exactly where tank `tank` runs dry (after compiled_stepping's codes)
+
+
+class Grid(NamedTuple):
+    """The tick grid: t_k = k * period for k < n_ticks, and the ramp corners t_k + c."""
+    period: float
+    n_ticks: int
+    corners: np.ndarray  # (n,) the distinct ramp times shorter than the period
+
+
+class Stepper(NamedTuple):
+    adaptive: bool  # DOP853; else RK4
+    rtol: float
+    atol: float
+    max_step: float
+    step: float  # RK4
+
+
+def tick_grid(period: float, duration: float, ramp_times: np.ndarray) -> Grid:
+    """The ticks before the end of the run, as the Python reference plans them."""
+    n = int(np.ceil(duration / period))
+    ticks = np.arange(n) * period
+    ramps = np.unique(ramp_times[(ramp_times > 0.0) & (ramp_times < period)])
+    return Grid(float(period), int(np.count_nonzero(ticks < duration)),
+                np.ascontiguousarray(ramps, dtype=float))
+
+
+@njit(cache=True)
+def next_corner(t, grid, i_tick, t_end):
+    """The first discontinuity after t: the next tick, a ramp corner of the last one, t_end."""
+    t_next = t_end
+    if i_tick < grid.n_ticks:
+        t_next = min(t_next, i_tick * grid.period)
+    if i_tick > 0:
+        last = (i_tick - 1) * grid.period
+        for c in grid.corners:
+            if t < last + c < t_next:
+                t_next = last + c
+    return t_next
+
+
+@njit(cache=True)
+def segment_between(t0, t1, base, law, busy, fsw):
+    """The Segment on (t0, t1): base's open-loop throttles continued from base.t0 (no burn
+    corner inside), plus the held controlled throttles and ideal torque."""
+    a = base.thr_a + base.thr_b * (t0 - base.t0)
+    b = base.thr_b.copy()
+    segment_throttles(t0, t1, law, busy, fsw, a, b)
+    return Segment(t0, a, b, base.A, base.pend_P_B, ideal_torque(law, fsw), base.force_B,
+                   base.work, base.point_mode, base.point_R)
+
+
+@njit(cache=True)
+def first_empty_time(mass, mdot, mddot, horizon):
+    """Smallest tau in (0, horizon] with mass + mdot tau + mddot tau^2 / 2 = 0, else inf.
+
+    Within a segment a tank's rate is affine in time (eqs. 58, 60 with affine throttles), so
+    its mass is exactly this quadratic and the tank-empty event is located in closed form."""
+    if mass <= 0.0:
+        return 0.0
+    if mdot >= 0.0 and mddot >= 0.0:
+        return np.inf
+    if abs(mddot) * horizon < 1e-14 * abs(mdot):
+        tau = -mass / mdot if mdot < 0.0 else np.inf
+    else:
+        disc = mdot * mdot - 2.0 * mddot * mass
+        if disc < 0.0:
+            return np.inf
+        sq = np.sqrt(disc)
+        # numerically stable roots of (mddot/2) tau^2 + mdot tau + mass = 0
+        qq = -0.5 * (mdot + np.copysign(sq, mdot))
+        tau = np.inf
+        r1 = qq / (0.5 * mddot)
+        r2 = mass / qq if qq != 0.0 else np.inf
+        if r1 > 0.0:
+            tau = r1
+        if r2 > 0.0:
+            tau = min(tau, r2)
+    return tau if tau <= horizon else np.inf
+
+
+@njit(cache=True)
+def time_to_first_empty(seg, x, m, empty, horizon):
+    """(tau, tank) of the first tank to run dry within `horizon` of seg.t0, else (inf, -1)."""
+    nu = np.maximum(seg.thr_a, 0.0) * m.thrusters.max_flow  # per unit share (thrusters.state)
+    nudot = seg.thr_b * m.thrusters.max_flow
+    best, who = np.inf, -1
+    for i in range(m.tanks.n):
+        if empty[i]:
+            continue
+        tau = first_empty_time(x[m.at.i_tank + i], -(seg.A[i] @ nu), -(seg.A[i] @ nudot),
+                               horizon)
+        if tau < best:
+            best, who = tau, i
+    return best, who
+
+
+@njit(cache=True)
+def _tick_pending(t, grid, fsw):
+    i = fsw.counts[N_TICKS]
+    return i < grid.n_ticks and i * grid.period <= t
+
+
+@njit(cache=True)
+def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, stepper, samples,
+                k, buffer, held, sample_times, switch_limit, counters, segments, max_evals,
+                empty, inside, carry):
+    """Advance from t towards t_end (see the module note). `f`, `h`: the derivative at t of
+    an interrupted segment (else empty) and the step-size estimate carried over (<= 0:
+    estimate one); samples[k:] are still to take; `empty` marks the dry tanks; `segments`
+    (1,) counts the segments integrated; `inside` (4,) is the segment a pause or a full
+    buffer interrupted (flag, start, stop, tank that runs dry there or -1): it is resumed
+    exactly, as `carry` (3,) resumes RK4's stretch (compiled_stepping.rk4_segment), so that
+    pausing changes nothing. `base` must be the same Segment on every call of one stretch.
+    Returns (status, t, x, f, h, k, n_rows, tank)."""
+    n_buf = buffer.shape[0]
+    n_rows = 0
+    evals0 = counters[0]
+    status = REACHED_END
+    tank = -1
+    t0, t_stop, who = t, t_end, -1
+    while t < t_end:
+        if max_evals > 0 and counters[0] - evals0 >= max_evals:
+            status = PAUSED
+            break
+        if fsw.counts[N_SPELLS] >= SPELL_CAPACITY - 1:
+            status = PAUSED  # the caller drains the closed spells
+            break
+        resuming = inside[0] > 0.0
+        if not resuming and _tick_pending(t, grid, fsw):
+            i_tick = fsw.counts[N_TICKS]
+            # the reference's orbit frame reads B's acceleration under the commands held
+            # before the tick (open-loop burns at t+)
+            t_next = next_corner(t, grid, i_tick + 1, t_end)  # the segment after the tick
+            a_N = np.zeros(3)
+            if needs_acceleration(t, law, pointings):
+                before = segment_between(t, t_next, base, law, busy, fsw)
+                a_N = rhs(t, x, m, before)[X.v_BN_N:X.v_BN_N + 3]
+                counters[0] += 1
+            tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
+                 x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law, pointings,
+                 busy, fsw)
+            # a sample at the tick instant: after the tick
+            after = segment_between(t, t_next, base, law, busy, fsw)
+            if n_rows > 0 and sample_times[n_rows - 1] == t:
+                _sample_row(t, x, m, after, buffer[n_rows - 1])
+                held[n_rows - 1] = fsw.row
+            elif k < samples.size and samples[k] == t and n_rows < n_buf:
+                _sample_row(t, x, m, after, buffer[n_rows])
+                sample_times[n_rows] = t
+                held[n_rows] = fsw.row
+                n_rows += 1
+                k += 1
+        if resuming:  # the segment interrupted on the last call, exactly as it was
+            t0, t_stop, who = inside[1], inside[2], int(inside[3])
+            inside[0] = 0.0
+        else:
+            t0 = t
+            f = np.empty(0)  # a corner: the RHS jumps, the stages restart
+        t_next = next_corner(t0, grid, fsw.counts[N_TICKS], t_end)
+        seg = segment_between(t0, t_next, base, law, busy, fsw)
+        if not resuming:
+            tau, who = time_to_first_empty(seg, x, m, empty, t_next - t0)
+            t_stop = t0 + tau if who >= 0 else t_next
+            segments[0] += 1
+        n0, h0, steps0, rejected0 = n_rows, h, counters[1], counters[2]
+        # a sample at the tick that ends this segment is taken after that tick, not here
+        visible = samples
+        j = np.searchsorted(samples, t_stop)
+        if (j < samples.size and samples[j] == t_stop and fsw.counts[N_TICKS] < grid.n_ticks
+                and t_stop == fsw.counts[N_TICKS] * grid.period):
+            visible = samples[:j]
+        left = max_evals - (counters[0] - evals0) if max_evals > 0 else 0
+        if stepper.adaptive:
+            st, t, x, f, h, k, n_rows = dop853_segment(
+                t, x, f, h, t_stop, m, seg, stepper.rtol, stepper.atol, stepper.max_step,
+                visible, k, buffer, n_rows, sample_times, switch_limit, counters, left)
+        else:
+            st, t, x, k, n_rows = rk4_segment(
+                t, x, t_stop, stepper.step, m, seg, visible, k, buffer, n_rows, sample_times,
+                switch_limit, counters, left, carry)
+        for r in range(n0, n_rows):
+            held[r] = fsw.row
+        if (st == REACHED_END and counters[1] - steps0 == 1 and counters[2] == rejected0
+                and t_stop - t0 < h0):
+            h = max(h, h0)  # one step, cut short by the corner and accepted: h0 still holds
+        if st != REACHED_END:
+            if t < t_stop:  # paused or the buffer full inside the segment: resume it
+                inside[0], inside[1], inside[2], inside[3] = 1.0, t0, t_stop, float(who)
+            status = st
+            break
+        if who >= 0 and t >= t_stop:
+            status = TANK_EMPTY
+            tank = who
+            break
+    # a sample at a tick still to run is taken again after it, on the next call
+    if n_rows > 0 and sample_times[n_rows - 1] == t and _tick_pending(t, grid, fsw):
+        n_rows -= 1
+        k -= 1
+    return status, t, x, f, h, k, n_rows, tank
+
+
+# ------------------------------------------------------------------------- Python side
+
+class ClosedLoop:
+    """The flight software of one run with a [control] law, at run time: the compiled
+    tick's data, the tick grid and what the summary needs (ticks, saturated spells, the
+    rate watch of detumble_time). `advance` is entered once per output block."""
+
+    def __init__(self, model, mode: int | None = None):
+        from propdyn.engine.flight_software import DETUMBLE_RATE, _RateWatch
+        from propdyn.engine.gnc.compiled_mapping import SATURATE_SCALE, TORQUE_PRIORITY
+        from propdyn.engine.gnc.compiled_tick import from_spec
+        spec = model.flight_software
+        if mode is None:  # control.saturation
+            mode = TORQUE_PRIORITY if spec.law.saturation == "torque_priority" else SATURATE_SCALE
+        self.law, self.pointings, self.busy, self.fsw = from_spec(spec, mode)
+        self.grid = tick_grid(spec.law.period, model.duration, spec.law.ramp_time)
+        s = model.settings
+        self.stepper = Stepper(s.method == "dop853", float(s.rtol), float(s.atol),
+                               float(s.max_step), float(s.step))
+        self.rate_watch = _RateWatch(DETUMBLE_RATE)
+        self.spells: list[tuple[float, str]] = []
+        self.h = 0.0  # the integrator's step-size estimate, carried across calls
+        self.k = 0  # next sample to take
+        self.segments = np.zeros(1, dtype=np.int64)
+        self.carry = np.zeros(3)  # an RK4 stretch interrupted by a pause
+        self.inside = np.zeros(4)  # a segment interrupted by a pause or a full buffer
+        self.f = np.empty(0)  # the derivative there
+
+    def advance(self, run, base, t, x, t_end, counters, max_evals, on_block):
+        """One compiled call from t towards t_end; `on_block(times, rows)` gets its samples
+        (diagnostics row + held flight-software row). Returns (status, t, x, tank)."""
+        buf, times = run.buffer, run.buffer_times
+        held = self._held(len(buf))
+        status, t, x, self.f, self.h, self.k, n, tank = closed_loop(
+            t, x, self.f, self.h, t_end, run.model.kernel, base, self.law, self.pointings,
+            self.busy, self.fsw, self.grid, self.stepper, run.samples, self.k, buf, held,
+            times, SWITCH_THETA, counters, self.segments, max_evals, run.empty, self.inside,
+            self.carry)
+        if n:
+            rows = np.hstack([buf[:n], held[:n]])
+            self.rate_watch.observe(times[:n], np.linalg.norm(rows[:, O.omega_BN_B:O.omega_BN_B + 3], axis=1))
+            on_block(times[:n], rows)
+        from propdyn.engine.gnc.compiled_tick import drain_spells
+        self.spells += drain_spells(self.fsw)
+        return status, t, x, tank
+
+    def _held(self, n):
+        from propdyn.engine.gnc.compiled_tick import ROW_SIZE
+        if getattr(self, "_held_buf", None) is None or len(self._held_buf) != n:
+            self._held_buf = np.empty((n, ROW_SIZE))
+        return self._held_buf
+
+    def events(self) -> list[tuple[float, str]]:
+        from propdyn.engine.gnc.compiled_tick import spell_events
+        return self.spells + spell_events(self.fsw)
+
+    def summary(self) -> dict[str, float]:
+        from propdyn.engine.gnc.compiled_tick import N_SATURATED, N_TICKS
+        import math
+        row = self.fsw.row
+        out = {"control_ticks": float(self.fsw.counts[N_TICKS]),
+               "control_saturated_ticks": float(self.fsw.counts[N_SATURATED]),
+               "final_angle_to_reference_deg": math.degrees(
+                   4.0 * math.atan(float(np.linalg.norm(row[0:3])))),
+               "final_rate_to_reference_deg_s": math.degrees(float(np.linalg.norm(row[3:6])))}
+        if self.rate_watch.started_above:
+            out["detumble_time"] = self.rate_watch.crossing
+        return out
+
+    def advance_scipy(self, run, base, t, x, t_end, step, on_block):
+        """scipy's RK45 (the independent integrator) under the same compiled flight software,
+        entered from Python at each tick and corner: `step(seg, t0, x, t1, on_sample)`
+        integrates one segment (stopping early for a change of coordinates) and returns
+        (t, x). Returns (status, t, x, tank) as `advance`."""
+        from propdyn.engine.integrate import outputs
+        k, law, fsw, grid = run.model.kernel, self.law, self.fsw, self.grid
+        held: list[tuple[float, np.ndarray]] = []
+
+        def emit(ts, row):
+            held.append((ts, np.concatenate([row, fsw.row])))
+
+        while t < t_end:
+            i_tick = int(fsw.counts[N_TICKS])
+            if _tick_pending(t, grid, fsw):
+                t_next = next_corner(t, grid, i_tick + 1, t_end)
+                a_N = np.zeros(3)
+                if needs_acceleration(t, law, self.pointings):
+                    before = segment_between(t, t_next, base, law, self.busy, fsw)
+                    a_N = rhs(t, x, k, before)[X.v_BN_N:X.v_BN_N + 3]
+                tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
+                     x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law,
+                     self.pointings, self.busy, fsw)
+                after = segment_between(t, t_next, base, law, self.busy, fsw)
+                if held and held[-1][0] == t:  # the sample at the tick: after it
+                    held.pop()
+                    emit(t, outputs(t, x, k, after, run.n_out))
+                elif self.k < len(run.samples) and run.samples[self.k] == t:
+                    emit(t, outputs(t, x, k, after, run.n_out))
+                    self.k += 1
+            t_next = next_corner(t, grid, int(fsw.counts[N_TICKS]), t_end)
+            seg = segment_between(t, t_next, base, law, self.busy, fsw)
+            tau, who = time_to_first_empty(seg, x, k, run.empty, t_next - t)
+            t_stop = t + tau if who >= 0 else t_next
+            self.segments[0] += 1
+            t, x = step(seg, t, x, t_stop, lambda ts, xs, seg=seg: emit(
+                ts, outputs(ts, xs, k, seg, run.n_out)))
+            self.k = int(np.searchsorted(run.samples, t, side="right"))
+            if who >= 0 and t >= t_stop:
+                status, tank = TANK_EMPTY, who
+                break
+        else:
+            status, tank = REACHED_END, -1
+        if held and held[-1][0] == t and _tick_pending(t, grid, fsw):
+            held.pop()  # taken again after the tick
+            self.k -= 1
+        if held:
+            times = np.array([h[0] for h in held])
+            rows = np.array([h[1] for h in held])
+            self.rate_watch.observe(times, np.linalg.norm(rows[:, O.omega_BN_B:O.omega_BN_B + 3], axis=1))
+            on_block(times, rows)
+        from propdyn.engine.gnc.compiled_tick import drain_spells
+        self.spells += drain_spells(fsw)
+        return status, t, x, tank
