@@ -54,18 +54,23 @@ REACHED_END, BUFFER_FULL, STEP_TOO_SMALL, NOT_FINITE, PAUSED = 0, 1, 2, 3, 4
 N_COUNTERS = 5
 
 
-@njit(cache=True)
+# Compile time (issue 12): numba links every callee into each separately compiled caller and
+# optimises the whole again, so each caller of `dynamics` costs a full re-optimisation of it.
+# The stepper's helpers are therefore inlined into the segment loops, and flags are passed as
+# np.bool_ (a literal True/False would compile `dynamics` once per value). Measured on the
+# pre-issue-10 engine: cold `propdyn run gps-slosh` 190 s -> 96 s CPU.
+@njit(cache=True, inline="always")
 def _f(t, y, m, seg, out):
     ydot = np.empty_like(y)
-    dynamics(t, y, m, seg, ydot, out, False)
+    dynamics(t, y, m, seg, ydot, out, np.bool_(False))
     return ydot
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sample_row(t, y, m, seg, row):
     """Diagnostics at a sample; sigma reported on the short set."""
     ydot = np.empty_like(y)
-    dynamics(t, y, m, seg, ydot, row, True)
+    dynamics(t, y, m, seg, ydot, row, np.bool_(True))
     short_attitude(row)
 
 
@@ -74,7 +79,7 @@ def _rms(v):
     return np.sqrt(np.sum(v * v) / v.size)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def initial_step(t0, y0, f0, t_bound, max_step, rtol, atol, m, seg, counters):
     """scipy's select_initial_step (Hairer, Norsett & Wanner II.4), error estimator order 7."""
     interval = abs(t_bound - t0)
@@ -109,7 +114,7 @@ def _apply_coordinate_switches(y, m, seg, switch_limit, counters):
     return switched
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _dense_coefficients(K, t_old, y_old, y_new, f_new, h, m, seg, counters):
     """The 3 extra stages and the interpolant of scipy's Dop853DenseOutput."""
     n = y_old.size
@@ -147,7 +152,7 @@ def _dense_eval(F, t_old, h, y_old, t):
     return y + y_old
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rk_step(t, y, f, h, K, m, seg, counters):
     """One DOP853 attempt: fills K[0:13], returns y_new, f_new (scipy's rk_step)."""
     n = y.size
@@ -265,7 +270,7 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
     return REACHED_END, t, y, f, h_abs, k, n_rows
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rk4_step(t, y, h, m, seg):
     e = np.empty(0)
     k1 = _f(t, y, m, seg, e)

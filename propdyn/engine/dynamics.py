@@ -144,7 +144,7 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
         BN, w_N = slaved_attitude(x, seg, g_B)
         y[sig:sig + 3] = dcm_to_mrp(BN)
         y[om:om + 3] = mv(BN, w_N)
-        coupled(t, y, m, seg, xdot, out, False, np.zeros(3), aux)
+        coupled(t, y, m, seg, xdot, out, np.bool_(False), np.zeros(3), aux)
         a_N = xdot[X.v_BN_N:X.v_BN_N + 3].copy()
         BN, w_N = slaved_attitude(x, seg, a_N)
         w_B = mv(BN, w_N)
@@ -175,7 +175,7 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
 def slaved_state(t, x, m, seg):
     """x with its rotational state set to the slaved one (at a segment's end)."""
     aux = np.zeros(AUX_SIZE)
-    slaved_dynamics(t, x, m, seg, np.empty_like(x), np.empty(0), False, aux)
+    slaved_dynamics(t, x, m, seg, np.empty_like(x), np.empty(0), np.bool_(False), aux)
     y = x.copy()
     y[X.sigma_BN:X.sigma_BN + 3] = aux[A_SIGMA:A_SIGMA + 3]
     y[X.omega_BN_B:X.omega_BN_B + 3] = aux[A_OMEGA:A_OMEGA + 3]

@@ -52,7 +52,7 @@ class Counters:
 @njit(cache=True)
 def rhs(t, x, m, seg):
     xdot = np.empty_like(x)
-    dynamics(t, x, m, seg, xdot, np.empty(0), False)
+    dynamics(t, x, m, seg, xdot, np.empty(0), np.bool_(False))
     return xdot
 
 
@@ -60,7 +60,7 @@ def rhs(t, x, m, seg):
 def outputs(t, x, m, seg, n_out):
     xdot = np.empty_like(x)
     out = np.empty(n_out)
-    dynamics(t, x, m, seg, xdot, out, True)
+    dynamics(t, x, m, seg, xdot, out, np.bool_(True))
     short_attitude(out)  # a sample inside a step may see the long set: report the short one
     return out
 
