@@ -60,15 +60,17 @@ def wait_for_partial(folder: Path, process: subprocess.Popen, timeout: float = 6
 
 
 def wait_for_samples(folder: Path, process: subprocess.Popen, timeout: float = 600) -> None:
-    """Until samples reach the temporary result file (it grows past its first size)."""
+    """Until samples reach the temporary result file: it has grown twice past its first size
+    (the first growth can be the datasets' creation, before any block of samples is flushed)."""
     wait_for_partial(folder, process, timeout)
     partial = list(folder.glob(".*.partial-*.h5"))[0]
-    first = partial.stat().st_size
     deadline = time.monotonic() + timeout
-    while partial.exists() and partial.stat().st_size == first:
-        assert process.poll() is None, process.communicate()
-        assert time.monotonic() < deadline, "no samples were written"
-        time.sleep(0.02)
+    for _ in range(2):
+        size = partial.stat().st_size
+        while partial.exists() and partial.stat().st_size == size:
+            assert process.poll() is None, process.communicate()
+            assert time.monotonic() < deadline, "no samples were written"
+            time.sleep(0.02)
 
 
 def signal_and_wait(process: subprocess.Popen, signum: int, timeout: float = 60):
