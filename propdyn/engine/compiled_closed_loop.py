@@ -37,6 +37,7 @@ from propdyn.engine.gnc.compiled_tick import (
 )
 from propdyn.engine.integrate import rhs
 from propdyn.engine.model import Segment
+from propdyn.engine.schedule import first_empty_time
 
 TANK_EMPTY = 5  # stopped exactly where tank `tank` runs dry (after compiled_stepping's codes)
 
@@ -88,35 +89,6 @@ def segment_between(t0, t1, base, law, busy, fsw):
     segment_throttles(t0, t1, law, busy, fsw, a, b)
     return Segment(t0, a, b, base.A, base.pend_P_B, ideal_torque(law, fsw), base.force_B,
                    base.work, base.point_mode, base.point_R)
-
-
-@njit(cache=True)
-def first_empty_time(mass, mdot, mddot, horizon):
-    """Smallest tau in (0, horizon] with mass + mdot tau + mddot tau^2 / 2 = 0, else inf.
-
-    Within a segment a tank's rate is affine in time (eqs. 58, 60 with affine throttles), so
-    its mass is exactly this quadratic and the tank-empty event is located in closed form."""
-    if mass <= 0.0:
-        return 0.0
-    if mdot >= 0.0 and mddot >= 0.0:
-        return np.inf
-    if abs(mddot) * horizon < 1e-14 * abs(mdot):
-        tau = -mass / mdot if mdot < 0.0 else np.inf
-    else:
-        disc = mdot * mdot - 2.0 * mddot * mass
-        if disc < 0.0:
-            return np.inf
-        sq = np.sqrt(disc)
-        # numerically stable roots of (mddot/2) tau^2 + mdot tau + mass = 0
-        qq = -0.5 * (mdot + np.copysign(sq, mdot))
-        tau = np.inf
-        r1 = qq / (0.5 * mddot)
-        r2 = mass / qq if qq != 0.0 else np.inf
-        if r1 > 0.0:
-            tau = r1
-        if r2 > 0.0:
-            tau = min(tau, r2)
-    return tau if tau <= horizon else np.inf
 
 
 @njit(cache=True)

@@ -20,6 +20,7 @@ from numba import njit
 from propdyn import run_control
 from propdyn.engine.dynamics import dynamics
 from propdyn.engine.effectors.hub import short_attitude, X
+from propdyn.engine.gnc.mrp import short_in_place
 
 
 
@@ -68,12 +69,7 @@ def outputs(t, x, m, seg, n_out):
 @njit(cache=True)
 def shadow_if_long(x):
     """Switch sigma_BN to its shadow set when |sigma| > 1 (eq. 66): same attitude."""
-    o = X.sigma_BN
-    s2 = x[o] * x[o] + x[o + 1] * x[o + 1] + x[o + 2] * x[o + 2]
-    if s2 > 1.0:
-        x[o:o + 3] = -x[o:o + 3] / s2
-        return True
-    return False
+    return short_in_place(x, X.sigma_BN)
 
 
 def advance_adaptive(

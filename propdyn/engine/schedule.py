@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -82,7 +83,8 @@ def mixing_at(A0: np.ndarray, valves: list[ValveSwitch], t: float) -> np.ndarray
     return A
 
 
-def first_empty_time(mass: float, mdot: float, mddot: float, horizon: float) -> float:
+@njit(cache=True)  # called by simulate and by the compiled closed loop
+def first_empty_time(mass, mdot, mddot, horizon):
     """Smallest tau in (0, horizon] with mass + mdot tau + mddot tau^2 / 2 = 0, else inf.
 
     Within a segment a tank's rate is affine in time (eqs. 58, 60 with affine throttles), so
@@ -100,6 +102,11 @@ def first_empty_time(mass: float, mdot: float, mddot: float, horizon: float) -> 
         sq = np.sqrt(disc)
         # numerically stable roots of (mddot/2) tau^2 + mdot tau + mass = 0
         qq = -0.5 * (mdot + np.copysign(sq, mdot))
-        roots = [r for r in (qq / (0.5 * mddot), mass / qq if qq != 0.0 else np.inf) if r > 0.0]
-        tau = min(roots) if roots else np.inf
+        tau = np.inf
+        r1 = qq / (0.5 * mddot)
+        r2 = mass / qq if qq != 0.0 else np.inf
+        if r1 > 0.0:
+            tau = r1
+        if r2 > 0.0:
+            tau = min(tau, r2)
     return tau if tau <= horizon else np.inf

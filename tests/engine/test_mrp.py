@@ -166,3 +166,18 @@ def test_kinematics_matches_dcm_finite_differences():
         C_dot = (mrp_to_dcm(s + h * sd) - mrp_to_dcm(s - h * sd)) / (2 * h)
         expect = -tilde(w) @ mrp_to_dcm(s)
         np.testing.assert_allclose(C_dot, expect, atol=1e-9 * max(1.0, np.linalg.norm(w) ** 3))
+
+
+def test_short_in_place_keeps_the_attitude_and_switches_only_long_sets():
+    """The state/output switch (eq. 66) against the DCM of the set before and after."""
+    from propdyn.engine.gnc.mrp import mrp_to_dcm, short_in_place
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        v = rng.normal(size=9) * rng.choice([0.3, 3.0])
+        before = v.copy()
+        switched = short_in_place(v, 4)
+        assert switched == (np.dot(before[4:7], before[4:7]) > 1.0)
+        assert np.dot(v[4:7], v[4:7]) <= 1.0 + 1e-12
+        np.testing.assert_allclose(mrp_to_dcm(v[4:7]), mrp_to_dcm(before[4:7]), atol=1e-12)
+        np.testing.assert_array_equal(np.delete(v, [4, 5, 6]), np.delete(before, [4, 5, 6]))

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP
-from propdyn.engine.gnc.mrp import mrp_kinematics
+from propdyn.engine.gnc.mrp import mrp_kinematics, short_in_place
 from propdyn.engine.layout import Field, Kind, field_offsets
 from propdyn.engine.vec import add3, cross, mtv, mv, skew_sq_T, tmtv
 
@@ -165,7 +165,4 @@ def outputs(x, body, mp, mom, X_B, r_CN_N, U_per_mass, exhaust_P, exhaust_H, out
 @njit(cache=True)
 def short_attitude(row):
     """A sample reports sigma_BN on the short set (eq. 66)."""
-    o = O.sigma_BN
-    s2 = row[o] * row[o] + row[o + 1] * row[o + 1] + row[o + 2] * row[o + 2]
-    if s2 > 1.0:
-        row[o:o + 3] = -row[o:o + 3] / s2
+    short_in_place(row, O.sigma_BN)

@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_relative, mrp_short, mrp_to_dcm
+from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_relative, mrp_short, mrp_to_dcm, tilde
+from propdyn.engine.vec import cross
 
 REF_INERTIAL = 0
 REF_SPIN = 1
@@ -24,20 +25,11 @@ REFERENCE_CODES = {"inertial": REF_INERTIAL, "spin": REF_SPIN, "velocity": REF_V
 
 
 @njit(cache=True)
-def _cross(a, b):
-    out = np.empty(3)
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-    return out
-
-
-@njit(cache=True)
 def _dcm_from_axes(e1, e3):
     """[RN] with rows e1, e2 = e3 x e1, e3 (R's axes in N components)."""
     RN = np.empty((3, 3))
     RN[0] = e1
-    RN[1] = _cross(e3, e1)
+    RN[1] = cross(e3, e1)
     RN[2] = e3
     return RN
 
@@ -47,16 +39,7 @@ def rotation_dcm(e, angle):
     """[C] of a rotation by `angle` about the unit axis e (S&J eq. 3.72):
     cos(a) 1 + (1 - cos(a)) e e^T - sin(a) [e~]."""
     c, s = np.cos(angle), np.sin(angle)
-    C = (1.0 - c) * np.outer(e, e)
-    for i in range(3):
-        C[i, i] += c
-    C[0, 1] += s * e[2]
-    C[0, 2] -= s * e[1]
-    C[1, 0] -= s * e[2]
-    C[1, 2] += s * e[0]
-    C[2, 0] += s * e[1]
-    C[2, 1] -= s * e[0]
-    return C
+    return c * np.eye(3) + (1.0 - c) * np.outer(e, e) - s * tilde(e)
 
 
 @njit(cache=True)
@@ -71,12 +54,12 @@ def constant_spin(sigma_RN0, axis_N, rate, t):
 def velocity_aligned(r_N, v_N, a_N):
     """R axis 1 along v, axis 3 along h = r x v. Exact rate for any trajectory:
     omega = -((r x a).e2 / |h|) e1 - (a.e3 / |v|) e2 + (a.e2 / |v|) e3."""
-    h = _cross(r_N, v_N)
+    h = cross(r_N, v_N)
     hn = np.linalg.norm(h)
     vn = np.linalg.norm(v_N)
     e1, e3 = v_N / vn, h / hn
-    e2 = _cross(e3, e1)
-    omega = (-np.dot(_cross(r_N, a_N), e2) / hn * e1
+    e2 = cross(e3, e1)
+    omega = (-np.dot(cross(r_N, a_N), e2) / hn * e1
              - np.dot(a_N, e3) / vn * e2 + np.dot(a_N, e2) / vn * e3)
     return dcm_to_mrp(_dcm_from_axes(e1, e3)), omega
 
@@ -84,7 +67,7 @@ def velocity_aligned(r_N, v_N, a_N):
 @njit(cache=True)
 def hill_frame(r_N, v_N, a_N):
     """Hill frame [r_hat, theta_hat, h_hat]; omega = (r (a.e3) / |h|) e1 + (|h| / r^2) e3."""
-    h = _cross(r_N, v_N)
+    h = cross(r_N, v_N)
     hn = np.linalg.norm(h)
     rn = np.linalg.norm(r_N)
     e1, e3 = r_N / rn, h / hn

@@ -112,6 +112,17 @@ def mrp_short(sigma):
     return sigma.copy()
 
 
+@njit(cache=True, inline="always")
+def short_in_place(v, o):
+    """v[o:o+3] (a sigma inside a state or output vector) switched to its short set in
+    place when |sigma| > 1 (eq. 66: same attitude); True when it switched."""
+    s2 = v[o] * v[o] + v[o + 1] * v[o + 1] + v[o + 2] * v[o + 2]
+    if s2 > 1.0:
+        v[o:o + 3] = -v[o:o + 3] / s2
+        return True
+    return False
+
+
 @njit(cache=True)
 def mrp_kinematics(sigma, omega):
     """sigma_dot = 1/4 [(1 - s^2) 1 + 2 [s~] + 2 s s^T] omega (S&J MRP kinematics).
