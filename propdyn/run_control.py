@@ -90,15 +90,23 @@ def stop_on_signals(signums: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM)) 
     global _signals_seen
     reset()
     _signals_seen = 0
+    with _handling(signums, _on_signal):
+        yield
+
+
+@contextmanager
+def _handling(signums, handler) -> Iterator[None]:
+    """`handler` for `signums` while inside, the previous handlers restored after; main
+    thread only (signal.signal refuses others: there, a no-op)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {signum: signal.signal(signum, _on_signal) for signum in signums}
+    previous = {signum: signal.signal(signum, handler) for signum in signums}
     try:
         yield
     finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
+        for signum, old in previous.items():
+            signal.signal(signum, old)
 
 
 def exit_on_signals() -> None:
@@ -133,19 +141,12 @@ def raise_on_signals() -> Iterator[None]:
     at once. Main thread only (elsewhere: no-op)."""
     if _request is not None and _request.exit_code in (130, 143):
         raise Interrupted(_request.exit_code - 128)
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
 
     def _raise(signum: int, frame: object) -> None:
         raise Interrupted(signum)
 
-    previous = {signum: signal.signal(signum, _raise) for signum in SIGNAL_NAMES}
-    try:
+    with _handling(tuple(SIGNAL_NAMES), _raise):
         yield
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
 
 
 class OneShotCheck:

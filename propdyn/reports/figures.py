@@ -252,6 +252,13 @@ class Page:
             self.mark(axes)
         legend(axes)
 
+    def finish_stack(self, panels) -> None:
+        """A column of panels sharing the time axis: each finished, the time label on the
+        bottom one, the events' names along the top one."""
+        for axes in panels:
+            self.finish_time_axis(axes, xlabel=axes is panels[-1])
+        self.label_events(panels[0])
+
     def mark(self, axes) -> None:
         shaded: set[tuple[float, float]] = set()  # overlaid runs often burn alike: once
         for k, run in enumerate(self.runs):
@@ -422,9 +429,7 @@ def _spin_axis(runs: list[Run]) -> Figure:
     panels[0].set_ylabel("spin axis from its initial direction [deg]")
     if with_nutation:
         panels[1].set_ylabel("nutation angle [deg]")
-    for axes in panels:
-        page.finish_time_axis(axes, xlabel=axes is panels[-1])
-    page.label_events(panels[0])
+    page.finish_stack(panels)
     return page.figure
 
 
@@ -469,9 +474,7 @@ def spin_and_transverse_rates(runs) -> Figure | None:
                   label="transverse √(ω_x² + ω_y²)")
     spin.set_ylabel("spin rate [deg/s]")
     transverse.set_ylabel("transverse rate [deg/s]")
-    page.finish_time_axis(spin, xlabel=False)
-    page.finish_time_axis(transverse)
-    page.label_events(spin)
+    page.finish_stack((spin, transverse))
     return page.figure
 
 
@@ -667,9 +670,7 @@ def mass(runs) -> Figure | None:
     axes[1].set_ylabel("propellant [kg]")
     if with_dv:
         axes[2].set_ylabel("Δv = ∫ T/m dt [m/s]")
-    for panel in axes:
-        page.finish_time_axis(panel, xlabel=panel is axes[-1])
-    page.label_events(axes[0])
+    page.finish_stack(axes)
     return page.figure
 
 
@@ -693,9 +694,7 @@ def mass_properties(runs) -> Figure | None:
                       linestyle=LINESTYLES[j])  # equal moments (I_2 = I_3) stay visible
     com.set_ylabel("r_CB in B [m]")
     inertia.set_ylabel("principal moments [kg m²]")
-    page.finish_time_axis(com, xlabel=False)
-    page.finish_time_axis(inertia)
-    page.label_events(com)
+    page.finish_stack((com, inertia))
     return page.figure
 
 
@@ -834,9 +833,7 @@ def control(runs) -> Figure | None:
     panels[0].set_ylabel("commanded torque [N m]")
     if mapped:
         panels[1].set_ylabel("torque of mapped thrusts [N m]")
-    for axes in panels:
-        page.finish_time_axis(axes, xlabel=axes is panels[-1])
-    page.label_events(panels[0])
+    page.finish_stack(panels)
     return page.figure
 
 
