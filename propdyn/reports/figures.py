@@ -816,25 +816,70 @@ def _mark_seconds(page: Page, axes) -> None:
 
 # -- control --------------------------------------------------------------------------------------
 def control(runs) -> Figure | None:
-    """Commanded control torque (and the torque of the mapped thrusts, where stored)."""
+    """Commanded control torque (and the torque of the mapped thrusts, where stored). When
+    the controller works over a short part of a long run (a manoeuvre's settling), a column
+    zoomed on that span, in seconds, stands beside the whole run."""
     runs = as_runs(runs)
     if not _has(runs, "control/torque_B"):
         return None
     mapped = _has(runs, "control/torque_mapped_B")
+    window = active_window([run for _, run in _with(runs, "control/torque_B")],
+                           "control/torque_B")
     page = Page(runs, "Attitude control: commanded torque L_r in B")
-    panels = page.subplots(1 + mapped, 1, sharex=True)
+    rows = 1 + mapped
+    if window is None:
+        zooms, panels = [], page.subplots(rows, 1, sharex=True)
+    else:
+        grid = page.subplots(rows, 2, sharex="col", sharey="row", width_ratios=(1, 2),
+                             gridspec_kw={"wspace": 0.08})
+        zooms, panels = grid[0::2], grid[1::2]
+    keys = ["control/torque_B", "control/torque_mapped_B"][:rows]
     for k, run in _with(runs, "control/torque_B"):
-        for j in range(3):
-            page.line(panels[0], k, run["control/torque_B"][:, j], member=j,
-                      label=f"L_{COMPONENTS[j]}")
-            if mapped and "control/torque_mapped_B" in run:
-                page.line(panels[1], k, run["control/torque_mapped_B"][:, j], member=j,
-                          label=f"L_{COMPONENTS[j]}")
-    panels[0].set_ylabel("commanded torque [N m]")
+        for row, key in enumerate(keys):
+            if key not in run:
+                continue
+            for j in range(3):
+                page.line(panels[row], k, run[key][:, j], member=j, label=f"L_{COMPONENTS[j]}")
+                if zooms:
+                    inside = (run.time >= window[0]) & (run.time <= window[1])
+                    page.line(zooms[row], k, run[key][inside, j], member=j,
+                              time=run.time[inside])
+    first = zooms[0] if zooms else panels[0]
+    first.set_ylabel("commanded torque [N m]")
     if mapped:
-        panels[1].set_ylabel("torque of mapped thrusts [N m]")
+        (zooms[1] if zooms else panels[1]).set_ylabel("torque of mapped thrusts [N m]")
+    if zooms:
+        zooms[0].set_title(f"where it acts: {window[0]:.0f} to {window[1]:.0f} s", fontsize=10)
+        panels[0].set_title("whole run", fontsize=10)
+        zooms[-1].set_xlabel("time [s]")
+        for axes in zooms:
+            _mark_seconds(page, axes)
+            axes.set_xlim(*window)  # the burn shading elsewhere must not widen it
     page.finish_stack(panels)
     return page.figure
+
+
+ACTIVE_FRACTION = 1e-3  # a controller acts while its torque is above this fraction of the peak
+ZOOM_BELOW = 0.2  # the active span gets a zoomed column when it is less than this part of a run
+
+
+def active_window(runs: list[Run], key: str) -> tuple[float, float] | None:
+    """[t0, t1] in seconds spanning every sample where |key| exceeds ACTIVE_FRACTION of its
+    peak, over all runs, padded by 5 %; None when that span is most of the runs (or empty)."""
+    first, last, length = np.inf, -np.inf, 0.0
+    for run in runs:
+        norm = np.linalg.norm(run[key].reshape(len(run.time), -1), axis=1)
+        if not len(norm) or norm.max() <= 0:
+            continue
+        on = np.flatnonzero(norm > ACTIVE_FRACTION * norm.max())
+        first, last = min(first, run.time[on[0]]), max(last, run.time[on[-1]])
+        length = max(length, float(run.time[-1] - run.time[0]))
+    if not np.isfinite(first) or last - first >= ZOOM_BELOW * length:
+        return None
+    pad = 0.05 * max(last - first, 1e-3 * length)
+    start = min(float(run.time[0]) for run in runs)
+    end = max(float(run.time[-1]) for run in runs)
+    return max(float(first - pad), start), min(float(last + pad), end)
 
 
 # -- conservation ---------------------------------------------------------------------------------

@@ -106,3 +106,28 @@ def test_report_pages_have_one_size_and_the_summary_has_units_and_events(tmp_pat
     assert rows["  final_mass"] == "100 kg" and rows["  burn_0_delta_v"] == "12.5 m/s"
     assert rows["  tanks_empty"] == "1"  # a count, as an integer
     assert any("tank 't1' empty" in line and "30" in line for line in event_lines(summary))
+
+
+class _Series:
+    """A stand-in run: a time axis and one stored series."""
+
+    def __init__(self, time, values):
+        self.time, self._values = np.asarray(time, float), np.asarray(values, float)
+
+    def __getitem__(self, key):
+        return self._values
+
+
+def test_active_window_zooms_only_on_a_short_active_span():
+    t = np.linspace(0.0, 20000.0, 20001)
+    torque = np.zeros((len(t), 3))
+    torque[(t > 400) & (t < 700), 0] = np.sin(t[(t > 400) & (t < 700)])  # 1.5 % of the run
+    start, end = figures.active_window([_Series(t, torque)], "control/torque_B")
+    assert 380 <= start < 401 and 699 < end <= 720  # the span, padded by 5 %
+    busy = np.ones((len(t), 3))
+    busy[t > 12000] = 0.0  # acting over 60 % of the run: the whole run tells it
+    assert figures.active_window([_Series(t, busy)], "control/torque_B") is None
+    assert figures.active_window([_Series(t, np.zeros((len(t), 3)))], "control/torque_B") is None
+    below = torque.copy()
+    below[t > 15000, 1] = 1e-4 * np.abs(torque).max()  # under ACTIVE_FRACTION: not acting
+    assert figures.active_window([_Series(t, below)], "control/torque_B") == (start, end)
