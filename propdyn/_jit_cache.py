@@ -40,7 +40,7 @@ DEFAULT_COMPILE_SECONDS = 90.0
 COMPILE_TIMES_FILE = "compile-seconds.json"
 
 # `@njit(...)` or `@numba.njit(...)` with cache=True, then (after other decorators) its def.
-_DECORATOR = re.compile(r"^@(?:numba\.)?n?jit\((?P<args>[^)]*)\)\s*$")
+_DECORATOR = re.compile(r"^@(?:numba\.)?n?jit\((?P<args>[^)]*)\)\s*(?:#.*)?$")
 _DEF = re.compile(r"^def\s+(?P<name>\w+)\s*\(")
 _CALL = re.compile(r"(\w+)\(")
 _DEFINED = re.compile(r"^\s*def (\w+)\(", re.MULTILINE)
