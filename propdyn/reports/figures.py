@@ -434,19 +434,19 @@ def _spin_axis(runs: list[Run]) -> Figure:
 
 
 def rates(runs) -> Figure | None:
-    """Body rates omega_BN in B, deg/s, per component."""
+    """Body rates omega_BN in B, deg/s, per component (zoomed where they are short-lived)."""
     runs = as_runs(runs)
     if not _has(runs, "hub/omega_BN_B"):
         return None
     page = Page(runs, "Body rates ω_BN in B")
-    (axes,) = page.subplots()
+    zooms, panels, window = zoomed_columns(page, runs, "hub/omega_BN_B", 1)
     for k, run in _with(runs, "hub/omega_BN_B"):
         omega = np.degrees(run["hub/omega_BN_B"])
         for j in range(3):
-            page.line(axes, k, omega[:, j], member=j, label=f"ω_{COMPONENTS[j]}")
-    axes.set_ylabel("ω_BN [deg/s]")
-    page.finish_time_axis(axes)
-    page.label_events(axes)
+            _line_and_zoom(page, panels, zooms, window, 0, k, run, omega[:, j], member=j,
+                           label=f"ω_{COMPONENTS[j]}")
+    (zooms or panels)[0].set_ylabel("ω_BN [deg/s]")
+    finish_zoomed(page, zooms, panels, window, what="where it turns")
     return page.figure
 
 
@@ -816,50 +816,60 @@ def _mark_seconds(page: Page, axes) -> None:
 
 # -- control --------------------------------------------------------------------------------------
 def control(runs) -> Figure | None:
-    """Commanded control torque (and the torque of the mapped thrusts, where stored). When
-    the controller works over a short part of a long run (a manoeuvre's settling), a column
-    zoomed on that span, in seconds, stands beside the whole run."""
+    """Commanded control torque (and the torque of the mapped thrusts, where stored), with a
+    zoom on the span where the controller acts when that is short (`zoomed_columns`)."""
     runs = as_runs(runs)
     if not _has(runs, "control/torque_B"):
         return None
     mapped = _has(runs, "control/torque_mapped_B")
-    window = active_window([run for _, run in _with(runs, "control/torque_B")],
-                           "control/torque_B")
     page = Page(runs, "Attitude control: commanded torque L_r in B")
-    rows = 1 + mapped
-    if window is None:
-        zooms, panels = [], page.subplots(rows, 1, sharex=True)
-    else:
-        grid = page.subplots(rows, 2, sharex="col", sharey="row", width_ratios=(1, 2),
-                             gridspec_kw={"wspace": 0.08})
-        zooms, panels = grid[0::2], grid[1::2]
-    keys = ["control/torque_B", "control/torque_mapped_B"][:rows]
+    keys = ["control/torque_B", "control/torque_mapped_B"][:1 + mapped]
+    zooms, panels, window = zoomed_columns(page, runs, "control/torque_B", len(keys))
     for k, run in _with(runs, "control/torque_B"):
         for row, key in enumerate(keys):
-            if key not in run:
-                continue
-            for j in range(3):
-                page.line(panels[row], k, run[key][:, j], member=j, label=f"L_{COMPONENTS[j]}")
-                if zooms:
-                    inside = (run.time >= window[0]) & (run.time <= window[1])
-                    page.line(zooms[row], k, run[key][inside, j], member=j,
-                              time=run.time[inside])
-    first = zooms[0] if zooms else panels[0]
-    first.set_ylabel("commanded torque [N m]")
-    if mapped:
-        (zooms[1] if zooms else panels[1]).set_ylabel("torque of mapped thrusts [N m]")
+            if key in run:
+                for j in range(3):
+                    _line_and_zoom(page, panels, zooms, window, row, k, run, run[key][:, j],
+                                   member=j, label=f"L_{COMPONENTS[j]}")
+    ylabels = ["commanded torque [N m]", "torque of mapped thrusts [N m]"]
+    for row in range(len(keys)):
+        (zooms or panels)[row].set_ylabel(ylabels[row])
+    finish_zoomed(page, zooms, panels, window)
+    return page.figure
+
+
+def zoomed_columns(page: Page, runs, key: str, rows: int):
+    """(zooms, panels, window): a column of `rows` time panels; when `key` is active over a
+    short span only (`active_window`), a narrower column zoomed on it, in seconds, to its left
+    (zooms empty otherwise)."""
+    window = active_window([run for _, run in _with(runs, key)], key)
+    if window is None:
+        return [], page.subplots(rows, 1, sharex=True), None
+    grid = page.subplots(rows, 2, sharex="col", sharey="row", width_ratios=(1, 2),
+                         gridspec_kw={"wspace": 0.08})
+    return grid[0::2], grid[1::2], window
+
+
+def _line_and_zoom(page, panels, zooms, window, row, k, run, values, **style) -> None:
+    page.line(panels[row], k, values, **style)
     if zooms:
-        zooms[0].set_title(f"where it acts: {window[0]:.0f} to {window[1]:.0f} s", fontsize=10)
+        inside = (run.time >= window[0]) & (run.time <= window[1])
+        page.line(zooms[row], k, values[inside], time=run.time[inside],
+                  **{key: v for key, v in style.items() if key != "label"})
+
+
+def finish_zoomed(page: Page, zooms, panels, window, what: str = "where it acts") -> None:
+    if zooms:
+        zooms[0].set_title(f"{what}: {window[0]:.0f} to {window[1]:.0f} s", fontsize=10)
         panels[0].set_title("whole run", fontsize=10)
         zooms[-1].set_xlabel("time [s]")
         for axes in zooms:
             _mark_seconds(page, axes)
             axes.set_xlim(*window)  # the burn shading elsewhere must not widen it
     page.finish_stack(panels)
-    return page.figure
 
 
-ACTIVE_FRACTION = 1e-3  # a controller acts while its torque is above this fraction of the peak
+ACTIVE_FRACTION = 1e-3  # a series acts while its norm is above this fraction of its peak
 ZOOM_BELOW = 0.2  # the active span gets a zoomed column when it is less than this part of a run
 
 
