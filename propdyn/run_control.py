@@ -13,7 +13,7 @@ import os
 import signal
 import threading
 from contextlib import contextmanager
-from typing import Iterator
+from typing import Callable, Iterator
 
 
 class RunStopped(Exception):
@@ -74,6 +74,8 @@ def _on_signal(signum: int, frame: object) -> None:
     _signals_seen += 1
     name = SIGNAL_NAMES.get(signum, f"signal {signum}")
     request_stop(signal_reason(signum), exit_code_of(signum))
+    if _compiling > 0 and _raise_while_compiling is not None and _raise_while_compiling():
+        raise CompileInterrupted(_request)
     if _signals_seen >= HARD_EXIT_AFTER:
         os.write(2, f"propdyn: {name} {_signals_seen} times and the run has not stopped; "
                     "exiting without a result\n".encode())
@@ -81,6 +83,49 @@ def _on_signal(signum: int, frame: object) -> None:
 
 
 _signals_seen = 0
+
+
+# -- a signal while numba compiles ----------------------------------------------------------------
+class CompileInterrupted(BaseException):
+    """A signal while numba compiles a kernel, when nothing would be lost: raised at once by
+    the handler. Compiling takes minutes on a cold cache and runs only Python and LLVM, where
+    raising is safe. A BaseException: numba's compiler catches Exception (a typing error is
+    reported later), never this; numba writes a cache entry whole or not at all."""
+
+    def __init__(self, stop: RunStopped):
+        super().__init__(stop.reason)
+        self.stop = stop
+
+
+_compiling = 0  # numba compilations in progress (nested: a kernel compiles its callees)
+_raise_while_compiling: Callable[[], bool] | None = None
+
+
+@contextmanager
+def interruptible_compiles(nothing_to_lose: Callable[[], bool]) -> Iterator[None]:
+    """While inside, a SIGINT / SIGTERM (`stop_on_signals`) during a numba compilation raises
+    `CompileInterrupted` at once if `nothing_to_lose()` (e.g. no sample taken yet); otherwise,
+    and outside compilations, it only requests the stop. Imports numba."""
+    global _raise_while_compiling
+    from numba.core import event
+
+    class _Depth(event.Listener):
+        def on_start(self, _event):
+            global _compiling
+            _compiling += 1
+
+        def on_end(self, _event):
+            global _compiling
+            _compiling -= 1
+
+    listener = _Depth()
+    event.register("numba:compile", listener)
+    _raise_while_compiling = nothing_to_lose
+    try:
+        yield
+    finally:
+        _raise_while_compiling = None
+        event.unregister("numba:compile", listener)
 
 
 @contextmanager

@@ -40,10 +40,12 @@ from propdyn.results.hdf5 import (
     sample_count,
 )
 from propdyn.run_control import (
+    CompileInterrupted,
     Interrupted,
     OneShotCheck,
     RunStopped,
     failure_sentence,
+    interruptible_compiles,
     raise_on_signals,
     request_stop,
     stop_on_signals,
@@ -191,8 +193,11 @@ def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStoppe
     check_output_size(model, loaded, sink.path)
     if stop_requested() is not None:  # a signal while loading or compiling: no samples
         return _stopped(sink)
-    try:
-        simulate(model, sink, progress=progress)
+    try:  # a signal while the kernels compile (minutes when cold) stops at once
+        with interruptible_compiles(lambda: not sink.has_samples):
+            simulate(model, sink, progress=progress)
+    except CompileInterrupted:
+        return _stopped(sink)
     except RunStopped as stop:
         _fail_if_open(sink, stop.reason)
         return stop

@@ -263,6 +263,11 @@ class HDF5Sink:
     def closed(self) -> bool:
         return self.status in (STATUS_COMPLETE, STATUS_FAILED)
 
+    @property
+    def has_samples(self) -> bool:
+        """Whether any sample has been handed to this result."""
+        return self._appended_any
+
     # -- Sink protocol -------------------------------------------------------------------------
     def begin(self, layout: dict[str, SeriesSpec]) -> None:
         if self._file is not None:

@@ -4,10 +4,12 @@ signalled, the engine-hook probe."""
 from __future__ import annotations
 
 import os
+import resource
 import signal
 import subprocess
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import h5py
 from console import console_script
@@ -73,12 +75,43 @@ def wait_for_samples(folder: Path, process: subprocess.Popen, timeout: float = 6
             time.sleep(0.02)
 
 
+class Stop(NamedTuple):
+    """How long a process took to end after a signal: wall seconds, and the CPU seconds it
+    spent after the signal. On a shared 2-core machine at load 10 a process gets a fifth of a
+    core, so wall time measures the load as much as the stop; the CPU spent after the signal
+    is what the stop costs (a process that ignores the signal keeps spending it)."""
+    wall: float
+    cpu: float
+
+    def within(self, seconds: float, hang: float = 10.0) -> bool:
+        """At most `seconds` of CPU after the signal, and ended within `hang` s of wall."""
+        return self.cpu < seconds and self.wall < hang
+
+    def __str__(self) -> str:
+        return f"stopped {self.wall:.2f} s (wall) after the signal, {self.cpu:.2f} s of CPU"
+
+
+def cpu_seconds(pid: int) -> float:
+    """CPU seconds (user + system) a running process has used so far (/proc/<pid>/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _children_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def signal_and_wait(process: subprocess.Popen, signum: int, timeout: float = 60):
-    """Send `signum`; (seconds until the process ended, stdout, stderr)."""
+    """Send `signum`; (Stop, stdout, stderr). The process's whole CPU time comes from the
+    rusage of the reaped child (this test process reaps no other child meanwhile)."""
+    before = _children_cpu()
+    at_signal = cpu_seconds(process.pid)
     sent = time.monotonic()
     process.send_signal(signum)
     out, err = process.communicate(timeout=timeout)
-    return time.monotonic() - sent, out, err
+    wall = time.monotonic() - sent
+    return Stop(wall, max(0.0, _children_cpu() - before - at_signal)), out, err
 
 
 def stored(path: Path) -> tuple[str, str, int]:

@@ -19,7 +19,8 @@ from robust_cases import (
 )
 
 pytestmark = pytest.mark.robust
-STOP_WITHIN = 2.0  # [s] wall time from the signal to the exit (1 s wanted; a shared machine)
+STOP_WITHIN = 1.0  # [s] CPU spent from the signal to the exit (robust_cases.Stop: wall time on
+# a shared machine measures its load)
 
 
 def sha(path: Path) -> str:
@@ -150,7 +151,7 @@ def test_a_signal_stops_the_run_within_a_second(tmp_path, signum, delay):
     time.sleep(delay)
     took, _, err = signal_and_wait(process, signum)
     assert process.returncode == EXIT_OF[signum], err
-    assert took < STOP_WITHIN, f"stopped {took:.2f} s after the signal"
+    assert took.within(STOP_WITHIN), took
     status, message, samples = stored(tmp_path / "out.h5")
     assert status == "failed" and ("SIGINT" if signum == signal.SIGINT else "SIGTERM") in message
     assert samples > 0 and "Traceback" not in err and not partials(tmp_path)
@@ -168,7 +169,7 @@ def test_a_signal_stops_a_long_coast_with_sparse_samples(tmp_path, signum):
     time.sleep(1.0)
     took, _, err = signal_and_wait(process, signum)
     assert process.returncode == EXIT_OF[signum], err
-    assert took < STOP_WITHIN
+    assert took.within(STOP_WITHIN), took
     assert stored(tmp_path / "out.h5")[0] == "failed"
 
 
@@ -232,11 +233,31 @@ def test_a_signal_before_the_first_sample_exits_cleanly(tmp_path, signum, delay)
     took, _, err = signal_and_wait(process, signum)
     assert process.returncode == EXIT_OF[signum], err
     assert "Traceback" not in err and not partials(tmp_path)
-    assert took < STOP_WITHIN or (tmp_path / "out.h5").exists()  # kernel loading: see above
+    assert took.within(STOP_WITHIN) or (tmp_path / "out.h5").exists()  # kernel loading: see above
     if (tmp_path / "out.h5").exists():
         status, message, _ = stored(tmp_path / "out.h5")
         assert status == "failed" and ("SIGINT" if signum == signal.SIGINT else "SIGTERM") \
             in message
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_kernels_compile_stops_at_once(tmp_path, signum):
+    """An empty kernel cache: the first simulate compiles for minutes; a signal then stops
+    the run at once (it used to wait for the whole compilation): a failed result without
+    samples."""
+    cache = tmp_path / "cache"
+    env = {"NUMBA_CACHE_DIR": str(cache), "PROPDYN_CACHE_DIR": str(cache)}
+    scenario = write_scenario(tmp_path, coast(duration=1.0, output_interval=0.5))
+    process = start("run", scenario, "-q", "-o", "out.h5", cwd=tmp_path, env=env)
+    wait_for_partial(tmp_path, process)
+    time.sleep(3.0)  # numba is compiling the engine's kernels now (a cold compile takes minutes)
+    assert process.poll() is None
+    took, _, err = signal_and_wait(process, signum)
+    assert process.returncode == EXIT_OF[signum], err
+    assert took.within(STOP_WITHIN), took
+    status, message, samples = stored(tmp_path / "out.h5")
+    assert status == "failed" and "before the first sample" in message and samples == 0
+    assert "Traceback" not in err and not partials(tmp_path)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
@@ -252,7 +273,8 @@ def test_a_signal_while_drawing_the_report_removes_it_and_keeps_the_result(tmp_p
         time.sleep(0.02)
     took, _, err = signal_and_wait(process, signum)
     assert process.returncode == EXIT_OF[signum], err
-    assert took < STOP_WITHIN and "Traceback" not in err and "while drawing the report" in err
+    assert took.within(STOP_WITHIN), took
+    assert "Traceback" not in err and "while drawing the report" in err
     assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == ["mine.txt"]
     assert stored(tmp_path / "out.h5")[0] == "complete"
     again = start("report", "out.h5", "-o", "rep2", cwd=tmp_path)  # the report command too
