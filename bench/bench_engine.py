@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 from numba import njit  # noqa: E402
 
 from propdyn.engine.dynamics import dynamics  # noqa: E402
-from propdyn.engine.integrate import rhs  # noqa: E402
+from propdyn.engine.stepping.segment import rhs  # noqa: E402
 from propdyn.engine.simulate import _Run, compile_model, simulate  # noqa: E402
 from propdyn.scenarios.load import load_scenario  # noqa: E402
 

@@ -179,7 +179,7 @@ def rhs_costs(model) -> dict[str, float]:
     calls), and calls from Python (the jitted `rhs` wrapper, and `dynamics` itself)."""
     from numba import njit
 
-    from propdyn.engine.integrate import rhs
+    from propdyn.engine.stepping.segment import rhs
     from propdyn.engine.dynamics import dynamics
     from propdyn.engine.simulate import _Run
 
@@ -221,7 +221,7 @@ def rotational_diagnostic_floor(model, r) -> dict:
     comes from B's translation: each sample re-evaluated with r_BN_N = v_BN_N = 0, which
     leaves every quantity about C unchanged in exact arithmetic (no internal flow here).
     Samples before the first pendulum-frame switch only (the re-evaluation needs the frame)."""
-    from propdyn.engine.integrate import outputs
+    from propdyn.engine.stepping.segment import outputs
     from propdyn.engine.simulate import _Run
 
     k, lay = model.kernel, model.layout

@@ -12,8 +12,7 @@ import numpy as np
 
 from propdyn.engine.effectors.hub import O as HUB_OUT
 from propdyn.engine.formulas import G0, TANK_GEOMETRY, TANK_MODELS
-from propdyn.engine.flight_software import FlightSoftwareSpec, compile_flight_software
-from propdyn.engine.integrate import IntegratorSettings, outputs
+from propdyn.engine.flight_software.spec import FlightSoftwareSpec, compile_flight_software
 from propdyn.engine.model import (
     GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, MASS_MODELS, GravityParams, HubParams, KernelModel,
     PendulumParams, Segment, StateLayout, TankParams, ThrusterParams, new_workspace,
@@ -21,6 +20,7 @@ from propdyn.engine.model import (
 )
 from propdyn.engine.orbits import Elements, elements_to_rv
 from propdyn.engine.schedule import Burn, ValveSwitch
+from propdyn.engine.stepping.segment import IntegratorSettings, outputs
 
 @dataclass(frozen=True)
 class CompiledModel:

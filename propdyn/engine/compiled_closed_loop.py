@@ -17,7 +17,7 @@ between happens in nopython mode --
   and commands after the tick (right-continuous, as a zero-order hold is).
 It returns to Python when the buffer is full, after about `max_evals` RHS evaluations (so
 that run control can act), before the saturated-spell log could overflow, at t_end, or on a
-failure (the status codes of compiled_stepping).
+failure (the status codes of stepping/segment.py).
 """
 
 from __future__ import annotations
@@ -27,19 +27,18 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from propdyn.engine.compiled_stepping import (
-    PAUSED, REACHED_END, _sample_row, dop853_segment, rk4_segment,
-)
 from propdyn.engine.effectors.hub import O, X
-from propdyn.engine.effectors.pendulums import SWITCH_THETA
 from propdyn.engine.gnc.compiled_tick import (
     N_SPELLS, N_TICKS, SPELL_CAPACITY, ideal_torque, needs_acceleration, segment_throttles, tick,
 )
-from propdyn.engine.integrate import rhs
 from propdyn.engine.model import Segment
 from propdyn.engine.schedule import first_empty_time
+from propdyn.engine.stepping.dop853 import dop853_segment
+from propdyn.engine.stepping.rk4 import rk4_segment
+from propdyn.engine.stepping.segment import PAUSED, REACHED_END, outputs, rhs, sample_row
+from propdyn.engine.stepping.switches import PENDULUM_SWITCH_LIMIT
 
-TANK_EMPTY = 5  # stopped exactly where tank `tank` runs dry (after compiled_stepping's codes)
+TANK_EMPTY = 5  # stopped exactly where tank `tank` runs dry (after stepping.segment's codes)
 
 
 class Grid(NamedTuple):
@@ -122,7 +121,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
     estimate one); samples[k:] are still to take; `empty` marks the dry tanks; `segments`
     (1,) counts the segments integrated; `inside` (4,) is the segment a pause or a full
     buffer interrupted (flag, start, stop, tank that runs dry there or -1): it is resumed
-    exactly, as `carry` (3,) resumes RK4's stretch (compiled_stepping.rk4_segment), so that
+    exactly, as `carry` (3,) resumes RK4's stretch (stepping/rk4.rk4_segment), so that
     pausing changes nothing. `base` must be the same Segment on every call of one stretch.
     Returns (status, t, x, f, h, k, n_rows, tank)."""
     n_buf = buffer.shape[0]
@@ -155,10 +154,10 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
             # a sample at the tick instant: after the tick
             after = segment_between(t, t_next, base, law, busy, fsw)
             if n_rows > 0 and sample_times[n_rows - 1] == t:
-                _sample_row(t, x, m, after, buffer[n_rows - 1])
+                sample_row(t, x, m, after, buffer[n_rows - 1])
                 held[n_rows - 1] = fsw.row
             elif k < samples.size and samples[k] == t and n_rows < n_buf:
-                _sample_row(t, x, m, after, buffer[n_rows])
+                sample_row(t, x, m, after, buffer[n_rows])
                 sample_times[n_rows] = t
                 held[n_rows] = fsw.row
                 n_rows += 1
@@ -220,7 +219,7 @@ class ClosedLoop:
     rate watch of detumble_time). `advance` is entered once per output block."""
 
     def __init__(self, model, mode: int | None = None):
-        from propdyn.engine.flight_software import DETUMBLE_RATE, _RateWatch
+        from propdyn.engine.flight_software.runtime import DETUMBLE_RATE, _RateWatch
         from propdyn.engine.gnc.compiled_mapping import SATURATE_SCALE, TORQUE_PRIORITY
         from propdyn.engine.gnc.compiled_tick import from_spec
         spec = model.flight_software
@@ -248,8 +247,8 @@ class ClosedLoop:
         status, t, x, self.f, self.h, self.k, n, tank = closed_loop(
             t, x, self.f, self.h, t_end, run.model.kernel, base, self.law, self.pointings,
             self.busy, self.fsw, self.grid, self.stepper, run.samples, self.k, buf, held,
-            times, SWITCH_THETA, counters, self.segments, max_evals, run.empty, self.inside,
-            self.carry)
+            times, PENDULUM_SWITCH_LIMIT, counters, self.segments, max_evals, run.empty,
+            self.inside, self.carry)
         if n:
             rows = np.hstack([buf[:n], held[:n]])
             self.rate_watch.observe(times[:n], np.linalg.norm(rows[:, O.omega_BN_B:O.omega_BN_B + 3], axis=1))
@@ -286,7 +285,6 @@ class ClosedLoop:
         entered from Python at each tick and corner: `step(seg, t0, x, t1, on_sample)`
         integrates one segment (stopping early for a change of coordinates) and returns
         (t, x). Returns (status, t, x, tank) as `advance`."""
-        from propdyn.engine.integrate import outputs
         k, law, fsw, grid = run.model.kernel, self.law, self.fsw, self.grid
         held: list[tuple[float, np.ndarray]] = []
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from propdyn.engine.effectors.pointing import OUTPUTS as POINTING_OUTPUTS
-from propdyn.engine.flight_software import CONTROL_SERIES
+from propdyn.engine.flight_software.spec import CONTROL_SERIES
 from propdyn.engine.model import GRAVITY_NONE, GRAVITY_POINT
 from propdyn.engine.output import SeriesSpec, Sink
 

@@ -19,24 +19,27 @@ from typing import Callable
 import numpy as np
 
 from propdyn.engine.compile import CompiledModel, compile_model
-from propdyn.engine.effectors.pendulums import SWITCH_THETA, Y, switch_frames
 from propdyn import run_control
 from propdyn.engine.compiled_closed_loop import TANK_EMPTY
-from propdyn.engine.compiled_stepping import (
-    N_COUNTERS, NOT_FINITE, REACHED_END, STEP_TOO_SMALL, dop853_segment, rk4_segment,
-)
-from propdyn.engine.flight_software import FlightSoftware, HeldOutputWriter
-from propdyn.engine.integrate import Counters, advance_adaptive, outputs, rhs, shadow_if_long
+from propdyn.engine.flight_software.runtime import FlightSoftware, HeldOutputWriter
 from propdyn.engine.manoeuvres import BurnLedger
 from propdyn.engine.model import POINT_FREE, Segment, new_workspace
 from propdyn.engine.output import MemorySink, Result, RunStats, Sink
 from propdyn.engine.dynamics import slaved_state
 from propdyn.engine.schedule import breakpoints, first_empty_time, mixing_at, throttles
 from propdyn.engine.series import SeriesWriter, conserved_quantities, series_layout
+from propdyn.engine.stepping.dop853 import dop853_segment
+from propdyn.engine.stepping.rk4 import rk4_segment
+from propdyn.engine.stepping.scipy_rk45 import advance_adaptive
+from propdyn.engine.stepping.segment import (
+    N_COUNTERS, NOT_FINITE, REACHED_END, STEP_TOO_SMALL, Counters, outputs, rhs,
+)
+from propdyn.engine.stepping.switches import (
+    PENDULUM_SWITCH_LIMIT, needs_switch, shadow_if_long, switch_frames,
+)
 
 __all__ = ["compile_model", "simulate", "run", "Segment"]
 
-PENDULUM_SWITCH_LIMIT = SWITCH_THETA  # seed 002: switch the pendulum frame past |theta| = pi/4
 CHUNK = 2048  # samples per chunk handed to the sink
 WORK_PER_CALL = 2000  # RHS evaluations per call into the compiled loops (~10-50 ms): between
 #                       calls, stop requests are honoured (run_control.check)
@@ -309,8 +312,8 @@ def _advance(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
 
 def _advance_compiled(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
                       writer: "SeriesWriter", adaptive: bool) -> tuple[float, np.ndarray]:
-    """The compiled loops of compiled_stepping: whole segment in nopython mode, samples into
-    a buffer that is handed to the sink whenever it fills."""
+    """The compiled loops (stepping/dop853.py, rk4.py): whole segment in nopython mode,
+    samples into a buffer that is handed to the sink whenever it fills."""
     k, s = run.model.kernel, run.model.settings
     counters = np.zeros(N_COUNTERS, dtype=np.int64)
     i = int(np.searchsorted(run.samples, t0, side="right"))
@@ -367,15 +370,7 @@ def _advance_scipy(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
     `sample(t, x)` takes each sample's state."""
     model = run.model
     k = model.kernel
-    sigma = model.layout.SIGMA
-    needs_switch = lambda y: (y[sigma] @ y[sigma] > 1.0  # noqa: E731
-                              or (bool(k.pendulums.n) and _any_pendulum_beyond(y, k)))
     resume = run.counters.last_step or None  # resuming after a switch: keep the step size
     run.counters.last_step = 0.0
     return advance_adaptive(k, seg, t0, x, t1, run.samples, model.settings, sample,
-                            needs_switch, run.counters, first_step=resume)
-
-
-def _any_pendulum_beyond(y: np.ndarray, k) -> bool:
-    thetas = y[k.at.i_pend + Y.theta:k.at.i_pend + Y.size * k.pendulums.n:Y.size]
-    return bool(np.any(np.abs(thetas) > PENDULUM_SWITCH_LIMIT))
+                            lambda y: needs_switch(y, k), run.counters, first_step=resume)

@@ -1,5 +1,5 @@
 """The Python flight software: the reference the compiled one (engine/gnc/compiled_*.py,
-engine/compiled_closed_loop.py) is proven against (tests/engine/test_gnc_compiled.py).
+engine/compiled_closed_loop.py) is proven against (tests/engine/gnc/test_gnc_compiled.py).
 
 It was propdyn's live flight software until issue 11 moved the whole closed loop into
 compiled code; it is kept here, unchanged in what it computes, as an independent
@@ -16,7 +16,8 @@ import math
 import numpy as np
 
 from propdyn.engine.effectors.hub import X
-from propdyn.engine.flight_software import DETUMBLE_RATE, ControlLaw, FlightSoftwareSpec, Pointing, _RateWatch
+from propdyn.engine.flight_software.runtime import DETUMBLE_RATE, _RateWatch
+from propdyn.engine.flight_software.spec import ControlLaw, FlightSoftwareSpec, Pointing
 from propdyn.engine.gnc.feedback import limit_torque, mrp_feedback, tracking_errors
 from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_to_dcm
 from propdyn.engine.gnc.references import (

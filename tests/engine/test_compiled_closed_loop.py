@@ -4,7 +4,7 @@ tick and ramp corners; pausing changes nothing; a burn's thruster re-planned out
 mapping; the saturation option. The physics of the loop (Lyapunov decrease, eq. 63 at the
 ticks, propellant and closed-system momentum, saturation events) is proven in
 test_control.py and test_events.py; the tick against the Python reference in
-test_gnc_compiled.py."""
+gnc/test_gnc_compiled.py."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 from propdyn.engine import simulate as sim
 from propdyn.engine.compiled_closed_loop import ClosedLoop
-from propdyn.engine.compiled_stepping import N_STAGES
+from propdyn.engine.stepping.dop853 import N_STAGES
 from propdyn.engine.simulate import compile_model, simulate
 from propdyn.scenarios.load import load_scenario
 from propdyn.scenarios.schema import Scenario

@@ -1,7 +1,7 @@
 """Closed-loop proofs of the flight software (issue 4, proofs 2 and 3), through the engine.
 
-The force-mapping proofs (proof 1) are in test_force_mapping.py and the feedback law on its
-own in test_feedback.py; here the law, the references, the mapping and the zero-order hold
+The force-mapping proofs (proof 1) are in gnc/test_force_mapping.py and the feedback law on its
+own in gnc/test_feedback.py; here the law, the references, the mapping and the zero-order hold
 run inside `simulate`, on the engine's dynamics.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from builders import build, free_space, run
-from propdyn.engine.flight_software import thrust_alignment
+from propdyn.engine.flight_software.spec import thrust_alignment
 from propdyn.engine.gnc.feedback import lyapunov, mrp_feedback, tracking_errors
 from propdyn.engine.gnc.force_mapping import torque_directions
 from propdyn.engine.gnc.mrp import mrp_to_dcm

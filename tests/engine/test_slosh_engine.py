@@ -1,8 +1,8 @@
 """Issue 3 proofs THROUGH THE ENGINE: spherical-pendulum slosh (seed 002) in `simulate`.
 
-tests/engine/test_pendulums.py proves the pendulum kernels with a test-local hub; here every
-run goes through the scenario schema, `compile_model` and `simulate`, and is judged from the
-result's series alone:
+tests/engine/effectors/test_pendulums.py proves the pendulum kernels with a test-local hub;
+here every run goes through the scenario schema, `compile_model` and `simulate`, and is
+judged from the result's series alone:
 
 1. the GPS case of the paper (built-in `gps-slosh`) over one full orbit: orbital and
    rotational energy and angular momentum to 1e-10 (DOP853), fourth order with RK4;
@@ -471,7 +471,7 @@ def _dry_tank_model():
 
 
 def test_state_derivative_stays_finite_when_a_pendulums_tank_is_empty():
-    from propdyn.engine.integrate import rhs
+    from propdyn.engine.stepping.segment import rhs
     from propdyn.engine.simulate import _Run
 
     model = compile_model(build(_dry_tank_model()))

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP
-from propdyn.engine.gnc.mrp import mrp_kinematics, short_in_place
+from propdyn.engine.gnc.mrp import mrp_kinematics
 from propdyn.engine.layout import Field, Kind, field_offsets
 from propdyn.engine.vec import add3, cross, mtv, mv, skew_sq_T, tmtv
 
@@ -160,9 +160,3 @@ def outputs(x, body, mp, mom, X_B, r_CN_N, U_per_mass, exhaust_P, exhaust_H, out
     out[O.exhaust_linear_momentum_N:O.exhaust_linear_momentum_N + 3] = exhaust_P
     out[O.exhaust_angular_momentum_N:O.exhaust_angular_momentum_N + 3] = exhaust_H
     out[O.mass_rate] = mp.s[MDOT]
-
-
-@njit(cache=True)
-def short_attitude(row):
-    """A sample reports sigma_BN on the short set (eq. 66)."""
-    short_in_place(row, O.sigma_BN)

@@ -391,20 +391,3 @@ def outputs(x, pend, at, pd, out):
         o = at.o_pend + k * O.size
         out[o:o + Y.size] = _y4(x, at, k)
         out[o + O.l_B:o + O.l_B + 3] = pd.r[k] - pend.d_B[k]  # from the pivot to the mass
-
-
-@njit(cache=True)
-def switch_frames(y, m, seg, limit):
-    """Seed 002 eqs. 73-74: past |theta| = limit, re-base the pendulum frame on the rod
-    (written into seg.pend_P_B); l and l' are unchanged, the angles restart at 0. Returns
-    the number of switches."""
-    n = 0
-    for k in range(m.pendulums.n):
-        o = m.at.i_pend + Y.size * k
-        if abs(y[o + Y.theta]) > limit:
-            new_P, new_y4 = frame_switch(y[o:o + Y.size].copy(), m.pendulums.length[k],
-                                         seg.pend_P_B[k])
-            seg.pend_P_B[k] = new_P
-            y[o:o + Y.size] = new_y4
-            n += 1
-    return n

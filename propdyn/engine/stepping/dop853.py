@@ -1,20 +1,23 @@
-"""Compiled integration loops: DOP853 (adaptive) and RK4 (fixed step) over one segment.
+"""DOP853 (adaptive), compiled: its tableau (dop853_coefficients.py) and one stepper over one
+segment. (RK4, the fixed-step loop: rk4.py; the shared wrappers and status codes: segment.py;
+the changes of coordinates: switches.py.)
 
 Why not scipy's stepper here: the right-hand side costs a few microseconds, and scipy's
 Python-level step (tens of microseconds) and per-call dispatch would dominate. This is the
 same algorithm as scipy.integrate.DOP853 (Hairer's DOP853: the coefficient tables are
-scipy's own, copied as constants in dop853_coefficients.py and tested equal to scipy's; the step-size control, error norm, initial step and
-dense output follow scipy's `RungeKutta._step_impl`, `DOP853._estimate_error_norm`,
-`select_initial_step` and `Dop853DenseOutput`), run in nopython mode. A test checks it
-against scipy's stepper step by step.
+scipy's own, copied as constants in dop853_coefficients.py and tested equal to scipy's;
+the step-size control, error norm, initial step and dense output follow scipy's
+`RungeKutta._step_impl`, `DOP853._estimate_error_norm`, `select_initial_step` and
+`Dop853DenseOutput`), run in nopython mode. A test checks it against scipy's stepper step
+by step.
 
 Inside the loop:
 - samples at the requested times are taken from the dense output and their diagnostics
   rows written straight into a buffer (sampling never shortens a step);
-- changes of coordinates are applied after an accepted step: the MRP shadow set (eq. 66)
-  and the pendulum-frame switch (seed 002 eqs. 73-74, written into `seg.pend_P_B`), after
-  which the derivative at the new point is recomputed (the first-same-as-last stage would
-  be stale);
+- changes of coordinates are applied after an accepted step (switches.py: the MRP shadow
+  set, eq. 66, and the pendulum-frame switch, seed 002 eqs. 73-74, written into
+  `seg.pend_P_B`), after which the derivative at the new point is recomputed (the
+  first-same-as-last stage would be stale);
 - when the buffer cannot take the samples of a further step the loop stops exactly on the
   last sample that fits and returns; the caller flushes and calls again with the state;
 - every call returns after a bounded amount of work (`max_evals` RHS evaluations, status
@@ -28,11 +31,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from propdyn.engine import dop853_coefficients as _dop  # scipy's tables, copied (no import)
-from propdyn.engine.dynamics import dynamics
-from propdyn.engine.effectors.hub import short_attitude
-from propdyn.engine.effectors.pendulums import switch_frames
-from propdyn.engine.integrate import shadow_if_long
+from propdyn.engine.stepping import dop853_coefficients as _dop  # scipy's tables, copied
+from propdyn.engine.stepping.segment import (
+    BUFFER_FULL, NOT_FINITE, PAUSED, REACHED_END, STEP_TOO_SMALL, derivative, sample_row,
+)
+from propdyn.engine.stepping.switches import apply_coordinate_switches
 
 N_STAGES = _dop.N_STAGES
 N_STAGES_EXTENDED = _dop.N_STAGES_EXTENDED
@@ -47,31 +50,6 @@ SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 ERROR_EXPONENT = -1.0 / (7 + 1)  # DOP853's error estimator is of order 7
 
 MIN_RELATIVE_STEP = 1e-12  # a step below this fraction of t has collapsed
-
-# status codes returned to the caller
-REACHED_END, BUFFER_FULL, STEP_TOO_SMALL, NOT_FINITE, PAUSED = 0, 1, 2, 3, 4
-# counters: rhs evaluations, accepted steps, rejected steps, MRP switches, pendulum switches
-N_COUNTERS = 5
-
-
-# Compile time (issue 12): numba links every callee into each separately compiled caller and
-# optimises the whole again, so each caller of `dynamics` costs a full re-optimisation of it.
-# The stepper's helpers are therefore inlined into the segment loops, and flags are passed as
-# np.bool_ (a literal True/False would compile `dynamics` once per value). Measured on the
-# pre-issue-10 engine: cold `propdyn run gps-slosh` 190 s -> 96 s CPU.
-@njit(cache=True, inline="always")
-def _f(t, y, m, seg, out):
-    ydot = np.empty_like(y)
-    dynamics(t, y, m, seg, ydot, out, np.bool_(False))
-    return ydot
-
-
-@njit(cache=True, inline="always")
-def _sample_row(t, y, m, seg, row):
-    """Diagnostics at a sample; sigma reported on the short set."""
-    ydot = np.empty_like(y)
-    dynamics(t, y, m, seg, ydot, row, np.bool_(True))
-    short_attitude(row)
 
 
 @njit(cache=True)
@@ -91,7 +69,7 @@ def initial_step(t0, y0, f0, t_bound, max_step, rtol, atol, m, seg, counters):
     d1 = _rms(f0[:n] / scale)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, interval)
-    f1 = _f(t0 + h0, y0 + h0 * f0, m, seg, np.empty(0))
+    f1 = derivative(t0 + h0, y0 + h0 * f0, m, seg, np.empty(0))
     counters[0] += 1
     d2 = _rms((f1[:n] - f0[:n]) / scale) / h0
     if d1 <= 1e-15 and d2 <= 1e-15:
@@ -99,19 +77,6 @@ def initial_step(t0, y0, f0, t_bound, max_step, rtol, atol, m, seg, counters):
     else:
         h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
     return min(100.0 * h0, h1, interval, max_step)
-
-
-@njit(cache=True)
-def _apply_coordinate_switches(y, m, seg, switch_limit, counters):
-    switched = False
-    if shadow_if_long(y):  # eq. 66: same attitude, short set
-        counters[3] += 1
-        switched = True
-    n = switch_frames(y, m, seg, switch_limit)  # seed 002 eqs. 73-74
-    if n:
-        counters[4] += n
-        switched = True
-    return switched
 
 
 @njit(cache=True, inline="always")
@@ -123,7 +88,7 @@ def _dense_coefficients(K, t_old, y_old, y_new, f_new, h, m, seg, counters):
         for j in range(s):
             if A_[s, j] != 0.0:
                 dy += A_[s, j] * K[j]
-        K[s] = _f(t_old + C_[s] * h, y_old + h * dy, m, seg, np.empty(0))
+        K[s] = derivative(t_old + C_[s] * h, y_old + h * dy, m, seg, np.empty(0))
         counters[0] += 1
     F = np.empty((INTERPOLATOR_POWER, n))
     delta_y = y_new - y_old
@@ -162,13 +127,13 @@ def _rk_step(t, y, f, h, K, m, seg, counters):
         for j in range(s):
             if A_[s, j] != 0.0:
                 dy += A_[s, j] * K[j]
-        K[s] = _f(t + C_[s] * h, y + h * dy, m, seg, np.empty(0))
+        K[s] = derivative(t + C_[s] * h, y + h * dy, m, seg, np.empty(0))
     acc = np.zeros(n)
     for j in range(N_STAGES):
         if B_[j] != 0.0:
             acc += B_[j] * K[j]
     y_new = y + h * acc
-    f_new = _f(t + h, y_new, m, seg, np.empty(0))
+    f_new = derivative(t + h, y_new, m, seg, np.empty(0))
     K[N_STAGES] = f_new
     counters[0] += N_STAGES
     return y_new, f_new
@@ -205,7 +170,7 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
     n_buf = buffer.shape[0]
     evals0 = counters[0]
     if f.size == 0:
-        f = _f(t, y, m, seg, np.empty(0))
+        f = derivative(t, y, m, seg, np.empty(0))
         counters[0] += 1
     if h_abs <= 0.0:
         h_abs = initial_step(t, y, f, t_end, max_step, rtol, atol, m, seg, counters)
@@ -257,72 +222,14 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
             while k < samples.size and samples[k] <= t_new:
                 ts = samples[k]
                 ys = y_new if ts == t_new else _dense_eval(F, t, h, y, ts)
-                _sample_row(ts, ys, m, seg, buffer[n_rows])
+                sample_row(ts, ys, m, seg, buffer[n_rows])
                 sample_times[n_rows] = ts
                 n_rows += 1
                 k += 1
         t, y, f = t_new, y_new, f_new
-        if _apply_coordinate_switches(y, m, seg, switch_limit, counters):
-            f = _f(t, y, m, seg, np.empty(0))
+        if apply_coordinate_switches(y, m, seg, switch_limit, counters):
+            f = derivative(t, y, m, seg, np.empty(0))
             counters[0] += 1
         if t_bound < t_end and t >= t_bound:
             return BUFFER_FULL, t, y, f, h_abs, k, n_rows
     return REACHED_END, t, y, f, h_abs, k, n_rows
-
-
-@njit(cache=True, inline="always")
-def _rk4_step(t, y, h, m, seg):
-    e = np.empty(0)
-    k1 = _f(t, y, m, seg, e)
-    k2 = _f(t + 0.5 * h, y + 0.5 * h * k1, m, seg, e)
-    k3 = _f(t + 0.5 * h, y + 0.5 * h * k2, m, seg, e)
-    k4 = _f(t + h, y + h * k3, m, seg, e)
-    return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-@njit(cache=True)
-def rk4_segment(t, y, t_end, step, m, seg, samples, k, buffer, n_rows, sample_times,
-                switch_limit, counters, max_evals=0, carry=None):
-    """Fixed RK4 steps that land on every sample time and on t_end (between two stops, equal
-    steps no longer than `step`). Returns (status, t, y, k, n_rows). With max_evals > 0 it
-    returns PAUSED after about that much work, at the end of a step; `carry` (3,) then holds
-    the stretch being stepped (its start, its number of steps, the steps done) so that the
-    resumed run takes exactly the steps of an uninterrupted one."""
-    n_buf = buffer.shape[0]
-    evals0 = counters[0]
-    while t < t_end:
-        stop = t_end
-        is_sample = False
-        if k < samples.size and samples[k] <= t_end:
-            stop = samples[k]
-            is_sample = True
-        if is_sample and n_rows >= n_buf:
-            return BUFFER_FULL, t, y, k, n_rows
-        t0, n_sub, done = t, max(int(np.ceil((stop - t) / step - 1e-9)), 1), 0
-        if carry is not None and carry[1] > 0:  # resuming a stretch
-            t0, n_sub, done = carry[0], int(carry[1]), int(carry[2])
-        h = (stop - t0) / n_sub
-        for s in range(done, n_sub):
-            if max_evals > 0 and s > done and counters[0] - evals0 >= max_evals:
-                if carry is not None:
-                    carry[0], carry[1], carry[2] = t0, n_sub, s
-                    if not np.all(np.isfinite(y)):
-                        return NOT_FINITE, t, y, k, n_rows
-                    return PAUSED, t, y, k, n_rows
-            y = _rk4_step(t, y, h, m, seg)
-            counters[0] += 4
-            counters[1] += 1
-            t = stop if s == n_sub - 1 else t0 + (s + 1) * h
-            _apply_coordinate_switches(y, m, seg, switch_limit, counters)
-        if carry is not None:
-            carry[1] = 0.0
-        if not np.all(np.isfinite(y)):
-            return NOT_FINITE, t, y, k, n_rows
-        if is_sample:
-            _sample_row(t, y, m, seg, buffer[n_rows])
-            sample_times[n_rows] = t
-            n_rows += 1
-            k += 1
-        if max_evals > 0 and counters[0] - evals0 >= max_evals and t < t_end:
-            return PAUSED, t, y, k, n_rows
-    return REACHED_END, t, y, k, n_rows

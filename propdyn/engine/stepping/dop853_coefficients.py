@@ -1,7 +1,7 @@
 """The DOP853 coefficient tables (Hairer's DOP853, as scipy.integrate ships them).
 
 Copied here as constants so that importing the compiled stepper does not import scipy
-(about 0.1-0.4 s of every `propdyn run`, issue 12); tests/engine/test_compiled_stepping.py
+(about 0.1-0.4 s of every `propdyn run`, issue 12); tests/engine/stepping/test_dop853.py
 proves every entry equal to scipy's own table (scipy 1.17.1 when copied).
 Float literals are the shortest repr of each double: they round-trip exactly.
 """

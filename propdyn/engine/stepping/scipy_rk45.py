@@ -1,27 +1,20 @@
-"""Integrators over one segment (an interval with no discontinuity inside).
+"""scipy.integrate's RK45 (or DOP853) stepper over one segment, driven from Python step by step:
+an independent implementation to compare the compiled loops with (dop853.py, rk4.py).
 
-- Adaptive DOP853 / RK45: scipy.integrate's steppers, driven step by step so that samples are
-  taken from the dense output (sampling never forces small steps) and streamed.
-- (DOP853 and RK4 run as compiled loops: compiled_stepping.py. This module keeps scipy's
-  RK45 stepper, an independent implementation to compare with, and the small wrappers.)
-
-Both stop early, at the end of a step, when `needs_restart(x)` says the state wants a change
-of coordinates (the pendulum-frame switch): the caller applies it and starts a new segment.
+Samples are taken from the dense output (sampling never forces small steps) and streamed.
+It stops early, at the end of a step, when `needs_restart(x)` says the state wants a change
+of coordinates (switches.needs_switch): the caller applies it and starts a new segment.
+scipy is imported only when a run uses it (issue 12: start-up).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from numba import njit
 
 from propdyn import run_control
-from propdyn.engine.dynamics import dynamics
-from propdyn.engine.effectors.hub import short_attitude, X
-from propdyn.engine.gnc.mrp import short_in_place
-
+from propdyn.engine.stepping.segment import Counters, IntegratorSettings, rhs
 
 
 def _stepper(method: str):
@@ -29,47 +22,9 @@ def _stepper(method: str):
     from scipy.integrate import DOP853, RK45
     return {"dop853": DOP853, "rk45": RK45}[method]
 
+
 # RHS evaluations per attempted step and per dense-output call of scipy's steppers
 _STAGES = {"dop853": (12, 3), "rk45": (6, 0)}
-
-
-@dataclass(frozen=True)
-class IntegratorSettings:
-    method: str = "dop853"
-    rtol: float = 1e-10
-    atol: float = 1e-12
-    step: float = 0.1  # RK4 step, or the adaptive integrators' maximum step when max_step
-    max_step: float = np.inf
-
-
-@dataclass
-class Counters:
-    rhs_evaluations: int = 0
-    steps: int = 0
-    rejected_steps: int = 0
-    last_step: float = 0.0  # step size reached when a coordinate switch interrupted a segment
-
-
-@njit(cache=True)
-def rhs(t, x, m, seg):
-    xdot = np.empty_like(x)
-    dynamics(t, x, m, seg, xdot, np.empty(0), np.bool_(False))
-    return xdot
-
-
-@njit(cache=True)
-def outputs(t, x, m, seg, n_out):
-    xdot = np.empty_like(x)
-    out = np.empty(n_out)
-    dynamics(t, x, m, seg, xdot, out, np.bool_(True))
-    short_attitude(out)  # a sample inside a step may see the long set: report the short one
-    return out
-
-
-@njit(cache=True)
-def shadow_if_long(x):
-    """Switch sigma_BN to its shadow set when |sigma| > 1 (eq. 66): same attitude."""
-    return short_in_place(x, X.sigma_BN)
 
 
 def advance_adaptive(

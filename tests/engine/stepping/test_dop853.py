@@ -7,9 +7,11 @@ from __future__ import annotations
 import numpy as np
 
 from builders import build, multi_tank_spacecraft
-from propdyn.engine.compiled_stepping import N_COUNTERS, REACHED_END, dop853_segment
-from propdyn.engine.integrate import Counters, IntegratorSettings, advance_adaptive
-from propdyn.engine.simulate import PENDULUM_SWITCH_LIMIT, _Run, compile_model
+from propdyn.engine.simulate import _Run, compile_model
+from propdyn.engine.stepping.dop853 import dop853_segment
+from propdyn.engine.stepping.scipy_rk45 import advance_adaptive
+from propdyn.engine.stepping.segment import N_COUNTERS, REACHED_END, Counters, IntegratorSettings
+from propdyn.engine.stepping.switches import PENDULUM_SWITCH_LIMIT
 
 
 def test_compiled_dop853_takes_scipys_steps_and_samples():
@@ -73,7 +75,7 @@ def test_dop853_tables_are_scipys():
     """The copied coefficient tables (imported without scipy) are scipy's, entry for entry."""
     from scipy.integrate._ivp import dop853_coefficients as scipy_tables
 
-    from propdyn.engine import dop853_coefficients as tables
+    from propdyn.engine.stepping import dop853_coefficients as tables
 
     for name in ("A", "B", "C", "D", "E3", "E5"):
         ours, theirs = getattr(tables, name), getattr(scipy_tables, name)
@@ -90,7 +92,7 @@ def test_engine_import_leaves_scipy_integrate_and_optimize_unloaded():
     import subprocess
     import sys
 
-    code = ("import sys, propdyn.engine.simulate, propdyn.engine.compiled_stepping; "
+    code = ("import sys, propdyn.engine.simulate, propdyn.engine.stepping.dop853; "
             "print(sorted(m for m in ('scipy.integrate', 'scipy.optimize') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

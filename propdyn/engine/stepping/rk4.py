@@ -1,0 +1,76 @@
+"""RK4 (fixed step), compiled: one stepper over one segment.
+
+Equal steps, no longer than `step`, between two stops (the sample times and the segment's
+end), so every sample is a step end. The changes of coordinates (switches.py) are applied
+after every step; every call returns after a bounded amount of work (`max_evals` RHS
+evaluations, status PAUSED) and resumes inside the same stretch of equal steps (`carry`),
+so a paused run takes exactly the steps of an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from propdyn.engine.stepping.segment import (
+    BUFFER_FULL, NOT_FINITE, PAUSED, REACHED_END, derivative, sample_row,
+)
+from propdyn.engine.stepping.switches import apply_coordinate_switches
+
+
+@njit(cache=True, inline="always")
+def _rk4_step(t, y, h, m, seg):
+    e = np.empty(0)
+    k1 = derivative(t, y, m, seg, e)
+    k2 = derivative(t + 0.5 * h, y + 0.5 * h * k1, m, seg, e)
+    k3 = derivative(t + 0.5 * h, y + 0.5 * h * k2, m, seg, e)
+    k4 = derivative(t + h, y + h * k3, m, seg, e)
+    return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@njit(cache=True)
+def rk4_segment(t, y, t_end, step, m, seg, samples, k, buffer, n_rows, sample_times,
+                switch_limit, counters, max_evals=0, carry=None):
+    """Fixed RK4 steps that land on every sample time and on t_end (between two stops, equal
+    steps no longer than `step`). Returns (status, t, y, k, n_rows). With max_evals > 0 it
+    returns PAUSED after about that much work, at the end of a step; `carry` (3,) then holds
+    the stretch being stepped (its start, its number of steps, the steps done) so that the
+    resumed run takes exactly the steps of an uninterrupted one."""
+    n_buf = buffer.shape[0]
+    evals0 = counters[0]
+    while t < t_end:
+        stop = t_end
+        is_sample = False
+        if k < samples.size and samples[k] <= t_end:
+            stop = samples[k]
+            is_sample = True
+        if is_sample and n_rows >= n_buf:
+            return BUFFER_FULL, t, y, k, n_rows
+        t0, n_sub, done = t, max(int(np.ceil((stop - t) / step - 1e-9)), 1), 0
+        if carry is not None and carry[1] > 0:  # resuming a stretch
+            t0, n_sub, done = carry[0], int(carry[1]), int(carry[2])
+        h = (stop - t0) / n_sub
+        for s in range(done, n_sub):
+            if max_evals > 0 and s > done and counters[0] - evals0 >= max_evals:
+                if carry is not None:
+                    carry[0], carry[1], carry[2] = t0, n_sub, s
+                    if not np.all(np.isfinite(y)):
+                        return NOT_FINITE, t, y, k, n_rows
+                    return PAUSED, t, y, k, n_rows
+            y = _rk4_step(t, y, h, m, seg)
+            counters[0] += 4
+            counters[1] += 1
+            t = stop if s == n_sub - 1 else t0 + (s + 1) * h
+            apply_coordinate_switches(y, m, seg, switch_limit, counters)
+        if carry is not None:
+            carry[1] = 0.0
+        if not np.all(np.isfinite(y)):
+            return NOT_FINITE, t, y, k, n_rows
+        if is_sample:
+            sample_row(t, y, m, seg, buffer[n_rows])
+            sample_times[n_rows] = t
+            n_rows += 1
+            k += 1
+        if max_evals > 0 and counters[0] - evals0 >= max_evals and t < t_end:
+            return PAUSED, t, y, k, n_rows
+    return REACHED_END, t, y, k, n_rows

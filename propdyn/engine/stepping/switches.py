@@ -1,0 +1,75 @@
+"""Changes of coordinates between two steps: when and where they are applied.
+
+Both change the coordinates, not the physics, and are applied after an accepted step (the
+compiled loops), at a segment's end (simulate) or when scipy's stepper stops for them:
+- the MRP shadow set (eq. 66): sigma_BN past |sigma| = 1 is replaced by -sigma / |sigma|^2,
+  the same attitude (`gnc/mrp.short_in_place`); a sample row reports the short set too;
+- the pendulum frame (seed 002 eqs. 73-74): past |theta| = limit the frame is re-based on
+  the rod (`effectors/pendulums.frame_switch`), written into `seg.pend_P_B`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from propdyn.engine.effectors.hub import O, X
+from propdyn.engine.effectors.pendulums import SWITCH_THETA, Y, frame_switch
+from propdyn.engine.gnc.mrp import short_in_place
+
+PENDULUM_SWITCH_LIMIT = SWITCH_THETA  # seed 002: switch the pendulum frame past |theta| = pi/4
+
+
+@njit(cache=True)
+def shadow_if_long(x):
+    """Switch sigma_BN to its shadow set when |sigma| > 1 (eq. 66): same attitude."""
+    return short_in_place(x, X.sigma_BN)
+
+
+@njit(cache=True)
+def short_attitude(row):
+    """A sample reports sigma_BN on the short set (eq. 66)."""
+    short_in_place(row, O.sigma_BN)
+
+
+@njit(cache=True)
+def switch_frames(y, m, seg, limit):
+    """Seed 002 eqs. 73-74: past |theta| = limit, re-base the pendulum frame on the rod
+    (written into seg.pend_P_B); l and l' are unchanged, the angles restart at 0. Returns
+    the number of switches."""
+    n = 0
+    for k in range(m.pendulums.n):
+        o = m.at.i_pend + Y.size * k
+        if abs(y[o + Y.theta]) > limit:
+            new_P, new_y4 = frame_switch(y[o:o + Y.size].copy(), m.pendulums.length[k],
+                                         seg.pend_P_B[k])
+            seg.pend_P_B[k] = new_P
+            y[o:o + Y.size] = new_y4
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def apply_coordinate_switches(y, m, seg, switch_limit, counters):
+    """Both switches on y (in place), counted in counters[3] (MRP) and counters[4]
+    (pendulum frames); True when anything switched (the derivative at y is then stale)."""
+    switched = False
+    if shadow_if_long(y):  # eq. 66: same attitude, short set
+        counters[3] += 1
+        switched = True
+    n = switch_frames(y, m, seg, switch_limit)  # seed 002 eqs. 73-74
+    if n:
+        counters[4] += n
+        switched = True
+    return switched
+
+
+def needs_switch(y: np.ndarray, m) -> bool:
+    """Whether y wants a change of coordinates (scipy's stepper stops for it)."""
+    sigma = y[X.sigma_BN:X.sigma_BN + 3]
+    if sigma @ sigma > 1.0:
+        return True
+    if not m.pendulums.n:
+        return False
+    thetas = y[m.at.i_pend + Y.theta:m.at.i_pend + Y.size * m.pendulums.n:Y.size]
+    return bool(np.any(np.abs(thetas) > PENDULUM_SWITCH_LIMIT))
