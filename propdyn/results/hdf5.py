@@ -705,6 +705,7 @@ def _layout(path: Path, handle: h5py.File) -> dict[str, SeriesSpec]:
     n = handle[TIME].shape[0] if handle[TIME].ndim == 1 else None
     if n is None:
         raise ResultFileError(path, f"/time has shape {handle[TIME].shape}, expected (n,)")
+    _check_time(path, handle[TIME])
     layout = {}
     for name, dataset in _datasets(handle):
         if "units" not in dataset.attrs:
@@ -723,6 +724,29 @@ def _layout(path: Path, handle: h5py.File) -> dict[str, SeriesSpec]:
             layout[name] = SeriesSpec(tuple(dataset.shape[1:]), str(_plain(dataset.attrs["units"])),
                                       str(_plain(dataset.attrs.get("description", ""))))
     return layout
+
+
+def _check_time(path: Path, dataset: h5py.Dataset) -> None:
+    """/time: finite and strictly increasing (every reader, comparison and figure assumes it).
+    Read in blocks: a long run's time axis is not held whole."""
+    if dataset.dtype.kind not in "fiu":
+        raise ResultFileError(path, f"dataset /{TIME} holds {dataset.dtype} values, not numbers")
+    block, previous = 1 << 20, None
+    for start in range(0, dataset.shape[0], block):
+        t = np.asarray(dataset[start:start + block], dtype=float)
+        bad = np.flatnonzero(~np.isfinite(t))
+        if bad.size:
+            raise ResultFileError(path, f"dataset /{TIME} holds a non-finite value at sample "
+                                        f"{start + bad[0]} ({t[bad[0]]})")
+        joined = t if previous is None else np.concatenate(([previous], t))
+        back = np.flatnonzero(np.diff(joined) <= 0.0)
+        if back.size:
+            i = start + back[0] + (0 if previous is None else -1)  # the earlier of the two
+            raise ResultFileError(path, f"dataset /{TIME} is not strictly increasing: sample "
+                                        f"{i + 1} (t = {joined[back[0] + 1]:.9g} s) does not "
+                                        f"follow sample {i} (t = {joined[back[0]]:.9g} s)")
+        if t.size:
+            previous = t[-1]
 
 
 def _datasets(group: h5py.Group, prefix: str = "") -> Iterator[tuple[str, h5py.Dataset]]:

@@ -50,12 +50,23 @@ def _text_dataset(f):
     f["hub"].create_dataset("mass", data=np.array(["a"] * n, dtype="S1")).attrs["units"] = "kg"
 
 
+def _time_backwards(f):
+    f["time"][30] = f["time"][29]  # a repeated instant: not strictly increasing
+
+
+def _time_nan(f):
+    f["time"][7] = np.nan
+
+
 DAMAGE = {  # name: (how, words of the message)
     "summary_heavy": (_summary_heavy, "summary attribute 'final_mass' must be a number"),
     "steps_many": (_steps_many, "root attribute 'steps' must be an integer"),
     "sigma_flat": (_sigma_flat, "dataset /hub/sigma_BN has shape (51,); the layout wants (51, 3)"),
     "toml_not_utf8": (_toml_not_utf8, "'scenario_toml' is not UTF-8"),
     "text_dataset": (_text_dataset, "dataset /hub/mass holds |S1 values"),
+    "time_backwards": (_time_backwards, "dataset /time is not strictly increasing: sample 30 "
+                                        "(t = 5.8 s) does not follow sample 29 (t = 5.8 s)"),
+    "time_nan": (_time_nan, "dataset /time holds a non-finite value at sample 7 (nan)"),
 }
 
 
