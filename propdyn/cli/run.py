@@ -257,9 +257,9 @@ def write_run_report(out: Path, report_dir: Path, loaded: LoadedScenario) -> lis
 
 class RunProgress:
     """A rich progress bar on stderr, shown only on a terminal and once a run has lasted
-    PROGRESS_DELAY seconds; called by the engine as progress(t_now, t_end) at segment ends and
-    by the result file's writer with the time of each block of samples (`at`), so it moves
-    during a long coast. Both calls also honour a stop request (signal, --max-wall): they run
+    PROGRESS_DELAY seconds; called by the engine as progress(t_now, t_end) after every bounded
+    compiled call (segment ends included) and by the result file's writer with the time of
+    each block of samples (`at`), so it moves during a long coast. Both calls also honour a stop request (signal, --max-wall): they run
     in Python between the engine's compiled calls, where raising RunStopped is safe."""
 
     def __init__(self, enabled: bool = True, console: Console | None = None,

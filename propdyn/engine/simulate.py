@@ -77,6 +77,7 @@ class _Run:
         self.ledger = BurnLedger(model)
         self.t = 0.0  # reached so far (for the message of a run that stops)
         self.work = new_workspace(k)  # what every evaluation fills (model.Workspace)
+        self.progress: Callable[[float, float], None] | None = None  # told after every call
 
     def segment(self, t0: float, t1: float, shared_frames: bool = False) -> Segment:
         """The open-loop segment (t0, t1): burns, [A], pendulum frames (the run's own array
@@ -120,6 +121,7 @@ def simulate(model: CompiledModel, sink: Sink | None = None,
     memory = sink is None
     sink = MemorySink() if memory else sink
     run = _Run(model)
+    run.progress = progress
     writer = HeldOutputWriter(SeriesWriter(model, sink, CHUNK), run.fsw, model.kernel, run.n_out)
     sink.begin(series_layout(model))
     wall0 = wallclock.perf_counter()
@@ -334,6 +336,8 @@ def _advance_compiled(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: flo
                     PENDULUM_SWITCH_LIMIT, counters, WORK_PER_CALL, carry)
             run.t = t
             writer.block(run.buffer_times[:n], run.buffer[:n])
+            if run.progress is not None:  # after every bounded call: a long coast moves too
+                run.progress(t, run.model.duration)
             if status == NOT_FINITE:
                 raise NotFinite(_not_finite_message(run, seg, t, x))
             if status == STEP_TOO_SMALL:

@@ -90,3 +90,21 @@ def test_state_names_cover_the_state_vector():
     assert names[model.layout.tanks.start + 1] == "tank/grain/mass"
     assert names[model.layout.thruster_dv.start + 1] == "thruster/side/delta_v"
     assert len(set(names)) == len(names)
+
+
+@pytest.mark.parametrize("integrator", ["dop853", "rk4"])
+def test_progress_moves_during_a_long_coast_with_sparse_samples(integrator, monkeypatch):
+    """One segment, two samples: the progress callback still hears of every bounded call,
+    with the time reached, increasing (it used to hear only of segment ends: once)."""
+    extra = {"step": 0.5} if integrator == "rk4" else {}
+    doc = free_space(2000.0, integrator=integrator, output_interval=2000.0, **extra)
+    doc["initial"]["attitude"]["omega_BN_B"] = [0.3, -0.2, 0.5]
+    monkeypatch.setattr(sim, "WORK_PER_CALL", 400)
+    told = []
+    result = simulate(compile_model(build(doc)), progress=lambda t, end: told.append((t, end)))
+    assert result.status == "complete" and len(result.time) == 2
+    times = np.array([t for t, _ in told])
+    steps, evals = result.stats.steps, result.stats.rhs_evaluations
+    assert len(times) >= evals // 500 >= 8, (len(times), steps, evals)  # ~400 evals a call
+    assert np.all(np.diff(times) >= 0.0) and np.count_nonzero(times < 2000.0) >= 7
+    assert times[-1] == 2000.0 and {end for _, end in told} == {2000.0}
