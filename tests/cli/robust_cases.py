@@ -46,10 +46,16 @@ def write_scenario(folder: Path, data: dict, name: str = "scenario.toml") -> Pat
     return path
 
 
+def _as_in_a_terminal() -> None:
+    """SIGINT as a foreground command gets it: a job started with `&` or nohup (a CI runner)
+    passes SIGINT on ignored, and propdyn rightly leaves an ignored signal ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*args, cwd: Path, env: dict | None = None) -> subprocess.Popen:
     return subprocess.Popen([console_script(), *map(str, args)], cwd=cwd, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env={**os.environ, **(env or {})})
+                            env={**os.environ, **(env or {})}, preexec_fn=_as_in_a_terminal)
 
 
 def wait_for_partial(folder: Path, process: subprocess.Popen, timeout: float = 600) -> None:
