@@ -16,8 +16,11 @@ Run with propdyn's Python. Sections (each prints its figures; nothing here is a 
 4. Basilisk 2.12.1 detumble (bench/basilisk_detumble.py in its own venv, default
    /work/bskvenv/bin/python), thrusters at 5 N, RK4 at dt 0.1 s and 0.01 s, against its own
    converged run at dt 0.001 s; propdyn's detumble with the same 5 N thrusters at its own
-   tolerances against its own converged run (rtol 1e-13), both timed in this one run. Error:
-   the largest |omega_BN(t) - omega_ref(t)| over the 0.25 s samples [deg/s].
+   tolerances, looser ones and RK4 (0.05 s; 0.25 s, one step per segment: its zero-order
+   hold switches exactly at the ticks) against its own converged run (rtol 1e-13), all timed
+   in this one run. Error: the largest |omega_BN(t) - omega_ref(t)| over the 0.25 s samples
+   [deg/s]. Two ratios: at propdyn's own tolerances, and at equal accuracy (the fastest
+   propdyn row at least as accurate as Basilisk at dt 0.01 s).
 5. --mapping-mc: the detumble Monte Carlo (runs 0..N-1 of its [montecarlo] table) with
    control.saturation = "scale" (the default: whole thrust vector scaled) and
    "torque_priority": detumble time and propellant per run.
@@ -174,14 +177,17 @@ def section_basilisk(args):
     model = _model("detumble", THRUST_5N)
     ref_model = _model("detumble", THRUST_5N + ["simulation.rtol=1e-13", "simulation.atol=1e-14"])
     ref = simulate(ref_model)
-    walls = None
-    for label, tol in (("rtol 1e-10 (its own tolerances)", ()),
-                       ("rtol 1e-6, atol 1e-8", ("simulation.rtol=1e-6", "simulation.atol=1e-8"))):
+    rows = []  # (label, in-simulation walls, error)
+    for label, tol in (("dop853 rtol 1e-10 (its own tolerances)", ()),
+                       ("dop853 rtol 1e-6, atol 1e-8", ("simulation.rtol=1e-6", "simulation.atol=1e-8")),
+                       ("rk4 step 0.05 s", ("simulation.integrator=rk4", "simulation.step=0.05")),
+                       ("rk4 step 0.25 s (one step per segment)",
+                        ("simulation.integrator=rk4", "simulation.step=0.25"))):
         w, res = in_process("detumble", args.repeats, THRUST_5N + list(tol))
-        walls = walls or w  # the ratio below: at the scenario's own tolerances
         err, n = _omega_error(res.time, res["hub/omega_BN_B"], ref.time, ref["hub/omega_BN_B"])
+        rows.append((label, w, err))
         s = res.stats
-        print(f"propdyn dop853 {label}: in simulation [s] {stats(w)}; max |omega - omega_ref| "
+        print(f"propdyn {label}: in simulation [s] {stats(w)}; max |omega - omega_ref| "
               f"{err:.2e} deg/s over {n} samples (ref: its own rtol 1e-13); RHS evaluations "
               f"{s.rhs_evaluations}, steps {s.steps}, segments {s.segments}; detumble_time "
               f"{res.summary.get('detumble_time', float('nan')):.3f} s")
@@ -213,8 +219,15 @@ def section_basilisk(args):
               f"{m['wall']:.3f} (best of {m['repeats']}); max |omega - omega_ref| {err:.2e} deg/s "
               f"(ref: its own RK4 dt {spec['steps'][ref_i]:g} s)")
     wall01 = meta["runs"][1]["wall"]
-    print(f"speed ratio Basilisk dt 0.01 / propdyn (median): {wall01 / statistics.median(walls):.2f}x "
-          f"(target >= 10x)  ({load()})")
+    err01, _ = _omega_error(d["1/time"], d["1/omega_BN_B"], d[f"{ref_i}/time"],
+                            d[f"{ref_i}/omega_BN_B"])
+    own = rows[0]
+    print(f"speed ratio Basilisk dt 0.01 / propdyn at its own tolerances (best of each): "
+          f"{wall01 / min(own[1]):.2f}x (target >= 10x)  ({load()})")
+    # at equal accuracy: the fastest propdyn row at least as accurate as Basilisk at dt 0.01
+    label, walls, err = min((r for r in rows if r[2] <= err01), key=lambda r: min(r[1]))
+    print(f"speed ratio at equal accuracy (propdyn {label}: {err:.2e} deg/s; Basilisk dt 0.01: "
+          f"{err01:.2e} deg/s; best of each): {wall01 / min(walls):.2f}x")
 
 
 def section_mapping_mc(n_runs):
