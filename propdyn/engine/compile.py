@@ -59,7 +59,8 @@ def _gravity(env) -> GravityParams:
         return GravityParams(GRAVITY_NONE, 0.0, 0.0, 1.0)
     j2 = float(env.j2)
     return GravityParams(GRAVITY_J2 if j2 != 0.0 else GRAVITY_POINT, float(env.mu), j2,
-                         float(env.radius))
+                         float(env.radius),
+                         0.0 if env.allow_below_surface else float(env.radius))
 
 
 def _initial_translation(initial, mu: float) -> tuple[np.ndarray, np.ndarray]:

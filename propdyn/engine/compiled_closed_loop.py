@@ -17,7 +17,7 @@ between happens in nopython mode --
   and commands after the tick (right-continuous, as a zero-order hold is).
 It returns to Python when the buffer is full, after about `max_evals` RHS evaluations (so
 that run control can act), before the saturated-spell log could overflow, at t_end, or on a
-failure (the status codes of stepping/segment.py).
+failure or an event that ends the run (the status codes of stepping/segment.py).
 """
 
 from __future__ import annotations
@@ -35,7 +35,9 @@ from propdyn.engine.model import Segment
 from propdyn.engine.schedule import first_empty_time
 from propdyn.engine.stepping.dop853 import dop853_segment
 from propdyn.engine.stepping.rk4 import rk4_segment
-from propdyn.engine.stepping.segment import PAUSED, REACHED_END, outputs, rhs, sample_row
+from propdyn.engine.stepping.segment import (
+    BUFFER_FULL, PAUSED, REACHED_END, SURFACE_IMPACT, outputs, rhs, sample_row,
+)
 from propdyn.engine.stepping.switches import PENDULUM_SWITCH_LIMIT
 
 TANK_EMPTY = 5  # stopped exactly where tank `tank` runs dry (after stepping.segment's codes)
@@ -196,7 +198,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
                 and t_stop - t0 < h0):
             h = max(h, h0)  # one step, cut short by the corner and accepted: h0 still holds
         if st != REACHED_END:
-            if t < t_stop:  # paused or the buffer full inside the segment: resume it
+            if t < t_stop and (st == PAUSED or st == BUFFER_FULL):  # resume the segment
                 inside[0], inside[1], inside[2], inside[3] = 1.0, t0, t_stop, float(who)
             status = st
             break
@@ -256,6 +258,11 @@ class ClosedLoop:
         from propdyn.engine.gnc.compiled_tick import drain_spells
         self.spells += drain_spells(self.fsw)
         return status, t, x, tank
+
+    def row_at(self, run, base, t, x):
+        """The sample row (diagnostics + held flight-software row) of state x at t."""
+        seg = segment_between(t, t, base, self.law, self.busy, self.fsw)
+        return np.concatenate((outputs(t, x, run.model.kernel, seg, run.n_out), self.fsw.row))
 
     def _held(self, n):
         from propdyn.engine.gnc.compiled_tick import ROW_SIZE
@@ -317,6 +324,9 @@ class ClosedLoop:
             t, x = step(seg, t, x, t_stop, lambda ts, xs, seg=seg: emit(
                 ts, outputs(ts, xs, k, seg, run.n_out)))
             self.k = int(np.searchsorted(run.samples, t, side="right"))
+            if run.impact is not None:  # scipy's stepper stopped at the surface
+                status, tank = SURFACE_IMPACT, -1
+                break
             if who >= 0 and t >= t_stop:
                 status, tank = TANK_EMPTY, who
                 break

@@ -154,14 +154,16 @@ class _OrbitEnds:
         get = lambda row, name: np.asarray(row[index[name]], dtype=float)  # noqa: E731
         r0, v0 = get(first_row, "hub/r_CN_N"), get(first_row, "hub/v_CN_N")
         r1, v1 = get(last_row, "hub/r_CN_N"), get(last_row, "hub/v_CN_N")
-        self.start, self.end = rv_to_elements(r0, v0, mu), rv_to_elements(r1, v1, mu)
+        with np.errstate(invalid="ignore", divide="ignore"):  # a radial path: no plane
+            self.start, self.end = rv_to_elements(r0, v0, mu), rv_to_elements(r1, v1, mu)
         self.h0, self.h1 = np.cross(r0, v0), np.cross(r1, v1)
         self.mass0 = float(get(first_row, "hub/mass")[0])
 
     def final_elements(self) -> dict[str, float]:
         e = self.end
-        return {"final_a": float(e.a), "final_e": float(e.e), "final_i_deg": math.degrees(e.i),
-                "final_raan_deg": math.degrees(e.raan)}
+        out = {"final_a": float(e.a), "final_e": float(e.e), "final_i_deg": math.degrees(e.i),
+               "final_raan_deg": math.degrees(e.raan)}
+        return {k: v for k, v in out.items() if math.isfinite(v)}  # radial: no i, no node
 
 
 def _angle(u: np.ndarray, v: np.ndarray) -> float:

@@ -32,7 +32,8 @@ from propdyn.engine.stepping.dop853 import dop853_segment
 from propdyn.engine.stepping.rk4 import rk4_segment
 from propdyn.engine.stepping.scipy_rk45 import advance_adaptive
 from propdyn.engine.stepping.segment import (
-    N_COUNTERS, NOT_FINITE, REACHED_END, STEP_TOO_SMALL, Counters, outputs, rhs,
+    N_COUNTERS, NOT_FINITE, REACHED_END, STEP_TOO_SMALL, SURFACE_IMPACT, VELOCITY_VANISHED,
+    Counters, outputs, rhs,
 )
 from propdyn.engine.stepping.switches import (
     PENDULUM_SWITCH_LIMIT, needs_switch, shadow_if_long, switch_frames,
@@ -52,6 +53,10 @@ class StepSizeCollapsed(RuntimeError):
 
 class NotFinite(FloatingPointError):
     """A state or derivative became NaN or infinite."""
+
+
+class PointingUndefined(RuntimeError):
+    """A burn pointed along the velocity reached a vanishing velocity (events.py)."""
 
 
 class _Run:
@@ -78,6 +83,7 @@ class _Run:
         self.t = 0.0  # reached so far (for the message of a run that stops)
         self.work = new_workspace(k)  # what every evaluation fills (model.Workspace)
         self.progress: Callable[[float, float], None] | None = None  # told after every call
+        self.impact: float | None = None  # the instant of a surface impact, which ends the run
 
     def segment(self, t0: float, t1: float, shared_frames: bool = False) -> Segment:
         """The open-loop segment (t0, t1): burns, [A], pendulum frames (the run's own array
@@ -155,6 +161,8 @@ def _summary(run: _Run, writer: SeriesWriter) -> dict[str, float]:
         summary["pendulum_frame_switches"] = float(run.frame_switches)
     summary.update(run.fsw.summary())
     summary.update(run.ledger.summary(writer.first, writer.last, writer.index))
+    if run.impact is not None:
+        summary["surface_impact_time"] = run.impact
     return summary
 
 
@@ -191,6 +199,8 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
             run.frame_switches += switch_frames(x, k, seg, PENDULUM_SWITCH_LIMIT)
             run.pend_P_B[:] = seg.pend_P_B
             run.reached(t)
+            if run.impact is not None:
+                break
             if tank >= 0 and t >= t_stop:
                 # exactly empty: its thrusters lose that feed
                 x[model.layout.tanks.start + tank] = 0.0
@@ -198,9 +208,21 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
                 run.log.append((t, f"tank '{model.tank_names[tank]}' empty"))
             if progress is not None:
                 progress(t, model.duration)
+        if run.impact is not None:
+            _surface_impact(run, t, lambda: outputs(t, x, k, seg, run.n_out), writer)
+            break
     run.ledger.mark(t, x)
     run.ledger.close(t, x)  # burns still on at the end of the run are cut there
     run.reached(t)
+
+
+def _surface_impact(run: _Run, t: float, row: Callable[[], np.ndarray], writer) -> None:
+    """The run ends at the surface (docs/results.md): told, in the summary, and the state at
+    the impact (`row()`) is the last sample."""
+    run.log.append((t, f"surface impact: |r_BN_N| reached the central body's radius "
+                       f"{run.model.kernel.gravity.surface:.9g} m; the run ends here"))
+    if writer.last_time < t:
+        writer.sample(t, row())
 
 
 def _integrate_closed_loop(run: _Run, writer, progress) -> None:
@@ -235,6 +257,11 @@ def _integrate_closed_loop(run: _Run, writer, progress) -> None:
                 if run.counters.steps + int(counters[1]) > MAX_STEPS:
                     raise StepSizeCollapsed(f"step budget exceeded ({MAX_STEPS} steps) at "
                                             f"t = {t:.9g} s: the run is stuck (stiff or unstable)")
+                if status == SURFACE_IMPACT:
+                    run.impact = t
+                    run.reached(t)
+                    _surface_impact(run, t, lambda: loop.row_at(run, base, t, x), writer)
+                    break
                 if status == TANK_EMPTY:
                     x[model.layout.tanks.start + tank] = 0.0  # exactly empty
                     run.empty[tank] = True
@@ -243,6 +270,8 @@ def _integrate_closed_loop(run: _Run, writer, progress) -> None:
                 run.reached(t)
                 if progress is not None:
                     progress(t, model.duration)
+            if run.impact is not None:
+                break
         run.ledger.mark(t, x)
         run.ledger.close(t, x)  # burns still on at the end of the run are cut there
         run.reached(t)
@@ -342,6 +371,11 @@ def _advance_compiled(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: flo
                 raise NotFinite(_not_finite_message(run, seg, t, x))
             if status == STEP_TOO_SMALL:
                 raise StepSizeCollapsed(f"step size collapsed at t = {t:.9g} s (h = {h:.3g} s)")
+            if status == VELOCITY_VANISHED:
+                raise PointingUndefined(_vanished_message(run, t))
+            if status == SURFACE_IMPACT:
+                run.impact = t
+                break
             if status == REACHED_END:
                 break
             if steps_before + int(counters[1]) > MAX_STEPS:
@@ -354,6 +388,20 @@ def _advance_compiled(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: flo
         run.counters.rejected_steps += int(counters[2])
         run.frame_switches += int(counters[4])
     return t, x
+
+
+def _vanished_message(run: _Run, t: float) -> str:
+    """Name the burn pointed along a velocity that vanished at t."""
+    from propdyn.engine.effectors.pointing import VELOCITY_FLOOR
+
+    m = run.model
+    burns = [p.burn for p in run.fsw.pointings if p.along_velocity and p.start <= t <= p.stop]
+    who = ", ".join(f"burn {i} (thruster '{m.thruster_names[m.burns[i].thruster]}')"
+                    for i in burns) or "a burn"
+    relative = "the central body" if m.kernel.gravity.model else "N"
+    return (f"{who} points along the velocity, which vanishes at t = {t:.9g} s (|v_BN_N| "
+            f"relative to {relative} fell to {VELOCITY_FLOOR:g} m/s): the burn's attitude is "
+            "undefined there")
 
 
 def _not_finite_message(run: _Run, seg: Segment, t: float, x: np.ndarray) -> str:
@@ -376,5 +424,11 @@ def _advance_scipy(run: _Run, seg: Segment, t0: float, x: np.ndarray, t1: float,
     k = model.kernel
     resume = run.counters.last_step or None  # resuming after a switch: keep the step size
     run.counters.last_step = 0.0
-    return advance_adaptive(k, seg, t0, x, t1, run.samples, model.settings, sample,
+    t, x = advance_adaptive(k, seg, t0, x, t1, run.samples, model.settings, sample,
                             lambda y: needs_switch(y, k), run.counters, first_step=resume)
+    event, run.counters.event = run.counters.event, 0
+    if event == VELOCITY_VANISHED:
+        raise PointingUndefined(_vanished_message(run, t))
+    if event == SURFACE_IMPACT:
+        run.impact = t
+    return t, x

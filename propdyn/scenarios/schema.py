@@ -292,6 +292,10 @@ class Environment(StrictModel):
         None, description="[m^3/s^2] defaults to the body's")
     radius: Positive | None = Field(None, description="[m] equatorial; defaults to the body's")
     j2: NonNegative = Field(0.0, description="zonal harmonic J2; 0 = point mass")
+    allow_below_surface: bool = Field(
+        False, description="the body is a point mass B may pass through: no surface impact "
+                           "(by default the run ends where |r_BN_N| reaches radius) and a "
+                           "start inside the body is accepted")
 
     @model_validator(mode="before")
     @classmethod
@@ -308,6 +312,7 @@ class Environment(StrictModel):
         reason = "free space (central_body = \"none\") has no gravity; choose a central_body"
         given = [name for name in ("mu", "radius") if getattr(self, name) is not None]
         given += ["j2"] if self.j2 != 0.0 else []
+        given += ["allow_below_surface"] if self.allow_below_surface else []
         _raise_if_any([((name,), reason) for name in given])
         return self
 
@@ -779,13 +784,17 @@ def _orbit_fits_environment(s: Scenario) -> list[tuple[Loc, str]]:
             return [(("initial", "orbit"), "orbital elements need a central body: set "
                                            "[environment] central_body, or give r_BN_N/v_BN_N")]
         return []
-    if orbit.uses_elements:
-        closest, where = orbit.a * (1 - orbit.e), ("initial", "orbit", "a")
+    if env.allow_below_surface:
+        return []
+    if orbit.uses_elements:  # the start, on the conic (a periapsis below ends in an impact)
+        start = orbit.a * (1 - orbit.e**2) / (1 + orbit.e * math.cos(math.radians(orbit.nu_deg)))
+        where = ("initial", "orbit", "a")
     else:
-        closest, where = float(np.linalg.norm(orbit.r_BN_N)), ("initial", "orbit", "r_BN_N")
-    if closest <= env.radius:
-        return [(where, f"the orbit reaches {closest:.6g} m from the centre, inside the body "
-                        f"(radius {env.radius:.6g} m)")]
+        start, where = float(np.linalg.norm(orbit.r_BN_N)), ("initial", "orbit", "r_BN_N")
+    if start <= env.radius:
+        return [(where, f"the orbit starts {start:.6g} m from the centre, inside the body "
+                        f"(radius {env.radius:.6g} m); set [environment] allow_below_surface "
+                        "= true to start there and pass through it")]
     return []
 
 

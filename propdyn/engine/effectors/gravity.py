@@ -21,6 +21,7 @@ class GravityParams(NamedTuple):
     mu: float  # [m^3/s^2]
     j2: float
     r_eq: float  # [m] equatorial radius
+    surface: float = 0.0  # [m] |r_BN_N| at which the run ends (surface impact); 0: none
 
 
 @njit(cache=True)

@@ -38,6 +38,10 @@ O = field_offsets("PointingOutputs", OUTPUTS)
 A_M, A_MDOT, A_F, A_FDOT, A_TORQUE, A_R_C, A_SIGMA, A_OMEGA, AUX_SIZE = (
     0, 1, 2, 5, 8, 11, 14, 17, 20)
 SLAVE_DT = 1e-2  # [s] central difference of the reference rate along the path (O(dt^2))
+# [m/s] a burn pointed along the velocity fails when |v_BN_N| falls to this (stepping/events):
+# the velocity frame turns at about |a_perp| / |v| (1e4 rad/s under 1 g at this speed) and
+# its rate, by central difference over +-SLAVE_DT, straddles the reversal of v long before
+VELOCITY_FLOOR = 1e-3
 
 
 @njit(cache=True)

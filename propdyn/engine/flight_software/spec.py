@@ -97,6 +97,7 @@ class Pointing:
     along_velocity: bool
     sigma_PN: np.ndarray | None  # fixed direction: the frame P (None along the velocity)
     RP: np.ndarray  # [RP]: constant, takes P's axis 1 to the thrust direction in B
+    burn: int = -1  # its index in [[burn]] (messages)
 
 
 @dataclass(frozen=True)
@@ -137,8 +138,9 @@ def compile_flight_software(scenario, kernel, thruster_names, ramp_times, r_CB_B
     """The spec, or None when the scenario has neither [control] nor a pointed burn.
     Raises ScenarioError when the controlled thrusters cannot torque about some axis."""
     names = list(thruster_names)
-    pointings = tuple(_pointing(b, names.index(b.thruster), kernel, ramp_times)
-                      for b in scenario.burn if b.attitude is not None or b.direction_N is not None)
+    pointings = tuple(_pointing(i, b, names.index(b.thruster), kernel, ramp_times)
+                      for i, b in enumerate(scenario.burn)
+                      if b.attitude is not None or b.direction_N is not None)
     control = scenario.control
     if control is None and not pointings:
         return None
@@ -152,13 +154,13 @@ def compile_flight_software(scenario, kernel, thruster_names, ramp_times, r_CB_B
     return FlightSoftwareSpec(law, pointings, busy)
 
 
-def _pointing(burn, j, kernel, ramp_times) -> Pointing:
+def _pointing(i, burn, j, kernel, ramp_times) -> Pointing:
     RP = thrust_alignment(-kernel.thrusters.exhaust_B[j])
     sigma_PN = None
     if burn.direction_N is not None:
         sigma_PN = fixed_direction(np.asarray(burn.direction_N, dtype=float))[0]
     return Pointing(float(burn.start), float(burn.end + ramp_times[j]),
-                    burn.attitude == "velocity", sigma_PN, RP)
+                    burn.attitude == "velocity", sigma_PN, RP, i)
 
 
 def _control_law(control, kernel, names, ramp_times, r_CB_B0, source) -> ControlLaw:

@@ -23,7 +23,10 @@ Inside the loop:
 - every call returns after a bounded amount of work (`max_evals` RHS evaluations, status
   PAUSED), so that Python regains control often enough to honour a stop request
   (run_control) however long the segment; DOP853 resumes with its step size.
-- a step size below MIN_RELATIVE_STEP * |t| (or 10 ulp of t) is a collapse: STEP_TOO_SMALL.
+- a step size below MIN_RELATIVE_STEP * |t| (or 10 ulp of t) is a collapse: STEP_TOO_SMALL;
+- an event that ends the run (events.py: surface impact, a pointed burn's velocity
+  vanishing) is located on the dense output: the samples before it are taken and the loop
+  returns at its instant with the interpolated state (SURFACE_IMPACT, VELOCITY_VANISHED).
 """
 
 from __future__ import annotations
@@ -32,8 +35,10 @@ import numpy as np
 from numba import njit
 
 from propdyn.engine.stepping import dop853_coefficients as _dop  # scipy's tables, copied
+from propdyn.engine.stepping.events import NO_EVENT, locate, status_of, suspect
 from propdyn.engine.stepping.segment import (
-    BUFFER_FULL, NOT_FINITE, PAUSED, REACHED_END, STEP_TOO_SMALL, derivative, sample_row,
+    BUFFER_FULL, NOT_FINITE, PAUSED, REACHED_END, STEP_TOO_SMALL, dense_eval, derivative,
+    sample_row,
 )
 from propdyn.engine.stepping.switches import apply_coordinate_switches
 
@@ -102,19 +107,6 @@ def _dense_coefficients(K, t_old, y_old, y_new, f_new, h, m, seg, counters):
                 acc += D_[i, j] * K[j]
         F[3 + i] = h * acc
     return F
-
-
-@njit(cache=True)
-def _dense_eval(F, t_old, h, y_old, t):
-    x = (t - t_old) / h
-    y = np.zeros_like(y_old)
-    for i in range(INTERPOLATOR_POWER):
-        y += F[INTERPOLATOR_POWER - 1 - i]
-        if i % 2 == 0:
-            y *= x
-        else:
-            y *= 1.0 - x
-    return y + y_old
 
 
 @njit(cache=True, inline="always")
@@ -214,18 +206,27 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
             rejected = True
             counters[2] += 1
         counters[1] += 1
-        # samples inside (t, t_new]
-        if k < samples.size and samples[k] <= t_new:
-            F = np.empty((0, 0))
-            if samples[k] < t_new:
+        F = np.empty((0, 0))
+        t_event = np.inf  # an event inside the step ends the run there (events.py)
+        kind = suspect(y, y_new, m, seg)
+        if kind != NO_EVENT:
+            F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, counters)
+            t_event = locate(kind, F, t, h, y, m)
+        t_last = min(t_new, t_event)
+        # samples inside (t, t_last]
+        if k < samples.size and samples[k] <= t_last:
+            if F.size == 0 and samples[k] < t_new:
                 F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, counters)
-            while k < samples.size and samples[k] <= t_new:
+            while k < samples.size and samples[k] <= t_last:
                 ts = samples[k]
-                ys = y_new if ts == t_new else _dense_eval(F, t, h, y, ts)
+                ys = y_new if ts == t_new else dense_eval(F, t, h, y, ts)
                 sample_row(ts, ys, m, seg, buffer[n_rows])
                 sample_times[n_rows] = ts
                 n_rows += 1
                 k += 1
+        if t_event < np.inf:
+            y_event = y_new if t_event == t_new else dense_eval(F, t, h, y, t_event)
+            return status_of(kind), t_event, y_event, np.empty(0), h_abs, k, n_rows
         t, y, f = t_new, y_new, f_new
         if apply_coordinate_switches(y, m, seg, switch_limit, counters):
             f = derivative(t, y, m, seg, np.empty(0))

@@ -4,7 +4,9 @@ Equal steps, no longer than `step`, between two stops (the sample times and the 
 end), so every sample is a step end. The changes of coordinates (switches.py) are applied
 after every step; every call returns after a bounded amount of work (`max_evals` RHS
 evaluations, status PAUSED) and resumes inside the same stretch of equal steps (`carry`),
-so a paused run takes exactly the steps of an uninterrupted one.
+so a paused run takes exactly the steps of an uninterrupted one. An event that ends the run
+(events.py) is located on the cubic Hermite interpolant of its step (O(h^4), RK4's order;
+two extra evaluations, on that step only) and the loop returns at its instant.
 """
 
 from __future__ import annotations
@@ -12,8 +14,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from propdyn.engine.stepping.events import NO_EVENT, locate, status_of, suspect
 from propdyn.engine.stepping.segment import (
-    BUFFER_FULL, NOT_FINITE, PAUSED, REACHED_END, derivative, sample_row,
+    BUFFER_FULL, NOT_FINITE, PAUSED, REACHED_END, dense_eval, derivative, hermite, sample_row,
 )
 from propdyn.engine.stepping.switches import apply_coordinate_switches
 
@@ -57,10 +60,29 @@ def rk4_segment(t, y, t_end, step, m, seg, samples, k, buffer, n_rows, sample_ti
                     if not np.all(np.isfinite(y)):
                         return NOT_FINITE, t, y, k, n_rows
                     return PAUSED, t, y, k, n_rows
+            y_old, t_old = y, t
             y = _rk4_step(t, y, h, m, seg)
             counters[0] += 4
             counters[1] += 1
             t = stop if s == n_sub - 1 else t0 + (s + 1) * h
+            kind = suspect(y_old, y, m, seg)
+            if kind != NO_EVENT:
+                e = np.empty(0)
+                F = hermite(y_old, derivative(t_old, y_old, m, seg, e), y,
+                            derivative(t, y, m, seg, e), t - t_old)
+                counters[0] += 2
+                t_event = locate(kind, F, t_old, t - t_old, y_old, m)
+                if t_event < np.inf:
+                    if carry is not None:
+                        carry[1] = 0.0
+                    y_event = y if t_event == t else dense_eval(F, t_old, t - t_old, y_old,
+                                                                t_event)
+                    if t_event == stop and is_sample and t_event == t:
+                        sample_row(t, y, m, seg, buffer[n_rows])
+                        sample_times[n_rows] = t
+                        n_rows += 1
+                        k += 1
+                    return status_of(kind), t_event, y_event, k, n_rows
             apply_coordinate_switches(y, m, seg, switch_limit, counters)
         if carry is not None:
             carry[1] = 0.0

@@ -3,7 +3,9 @@ an independent implementation to compare the compiled loops with (dop853.py, rk4
 
 Samples are taken from the dense output (sampling never forces small steps) and streamed.
 It stops early, at the end of a step, when `needs_restart(x)` says the state wants a change
-of coordinates (switches.needs_switch): the caller applies it and starts a new segment.
+of coordinates (switches.needs_switch): the caller applies it and starts a new segment; and
+at an event that ends the run (events.py, located on the step's cubic Hermite as for RK4;
+the state there from scipy's dense output), telling it in `counters.event`.
 scipy is imported only when a run uses it (issue 12: start-up).
 """
 
@@ -14,7 +16,8 @@ from typing import Callable
 import numpy as np
 
 from propdyn import run_control
-from propdyn.engine.stepping.segment import Counters, IntegratorSettings, rhs
+from propdyn.engine.stepping.events import NO_EVENT, locate, status_of, suspect
+from propdyn.engine.stepping.segment import Counters, IntegratorSettings, hermite, rhs
 
 
 def _stepper(method: str):
@@ -44,20 +47,33 @@ def advance_adaptive(
     n_dense = 0
     k = int(np.searchsorted(sample_times, t0, side="right"))
     steps = 0
+    t_event, y_event = np.inf, None
     while stepper.status == "running":
         run_control.check()  # a stop request ends the run between two steps
+        t_old, y_old, f_old = stepper.t, stepper.y.copy(), stepper.f.copy()
         message = stepper.step()
         if stepper.status == "failed":
             raise RuntimeError(f"integrator failed at t = {stepper.t:.9g} s: {message}")
         steps += 1
         t_new = stepper.t
-        if k < len(sample_times) and sample_times[k] <= t_new:
+        kind = suspect(y_old, stepper.y, model, seg)
+        if kind != NO_EVENT:
+            h = t_new - t_old
+            t_event = locate(kind, hermite(y_old, f_old, stepper.y, stepper.f, h), t_old, h,
+                             y_old, model)
+        dense = None
+        if (k < len(sample_times) and sample_times[k] <= min(t_new, t_event)) or \
+                (t_event < t_new):
             dense = stepper.dense_output()
             n_dense += 1
-            while k < len(sample_times) and sample_times[k] <= t_new:
-                ts = sample_times[k]
-                on_sample(ts, stepper.y.copy() if ts == t_new else dense(ts))
-                k += 1
+        while k < len(sample_times) and sample_times[k] <= min(t_new, t_event):
+            ts = sample_times[k]
+            on_sample(ts, stepper.y.copy() if ts == t_new else dense(ts))
+            k += 1
+        if t_event < np.inf:
+            counters.event = status_of(kind)
+            y_event = stepper.y.copy() if t_event == t_new else dense(t_event)
+            break
         if needs_restart(stepper.y):
             break  # status stays "running": the caller switches coordinates and resumes
     attempts = (stepper.nfev - 2 - per_dense * n_dense) / per_attempt
@@ -65,4 +81,6 @@ def advance_adaptive(
     counters.steps += steps
     counters.rejected_steps += max(int(round(attempts)) - steps, 0)
     counters.last_step = stepper.h_abs if stepper.status == "running" else 0.0
+    if y_event is not None:
+        return t_event, y_event
     return stepper.t, stepper.y.copy()

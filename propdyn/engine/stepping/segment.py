@@ -11,8 +11,10 @@ from numba import njit
 from propdyn.engine.dynamics import dynamics
 from propdyn.engine.stepping.switches import short_attitude
 
-# status codes returned by the compiled loops to their caller
+# status codes returned by the compiled loops to their caller (5: the closed loop's TANK_EMPTY;
+# 6, 7: the events that end a run, stepping/events.py, stopped exactly at the located instant)
 REACHED_END, BUFFER_FULL, STEP_TOO_SMALL, NOT_FINITE, PAUSED = 0, 1, 2, 3, 4
+SURFACE_IMPACT, VELOCITY_VANISHED = 6, 7
 # counters: rhs evaluations, accepted steps, rejected steps, MRP switches, pendulum switches
 N_COUNTERS = 5
 
@@ -32,6 +34,37 @@ class Counters:
     steps: int = 0
     rejected_steps: int = 0
     last_step: float = 0.0  # step size reached when a coordinate switch interrupted a segment
+    event: int = 0  # SURFACE_IMPACT or VELOCITY_VANISHED: scipy's stepper stopped at one
+
+
+@njit(cache=True)
+def dense_eval(F, t_old, h, y_old, t):
+    """The interpolant of a step at t (x = (t - t_old) / h), in scipy's Dop853DenseOutput
+    nested form y_old + x (F0 + (1 - x) (F1 + x (F2 + ...))): DOP853's 7 rows, or the 3 of
+    the cubic Hermite (`hermite`)."""
+    x = (t - t_old) / h
+    y = np.zeros_like(y_old)
+    n = F.shape[0]
+    for i in range(n):
+        y += F[n - 1 - i]
+        if i % 2 == 0:
+            y *= x
+        else:
+            y *= 1.0 - x
+    return y + y_old
+
+
+@njit(cache=True)
+def hermite(y_old, f_old, y_new, f_new, h):
+    """The cubic Hermite interpolant of a step (values and slopes at both ends; error
+    O(h^4), RK4's order) in dense_eval's form: its rows are the first three of DOP853's
+    dense output (Delta y, h f_old - Delta y, 2 Delta y - h (f_old + f_new))."""
+    F = np.zeros((3, y_old.size))
+    dy = y_new - y_old
+    F[0] = dy
+    F[1] = h * f_old - dy
+    F[2] = 2.0 * dy - h * (f_old + f_new)
+    return F
 
 
 @njit(cache=True)
