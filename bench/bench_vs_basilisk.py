@@ -333,7 +333,7 @@ def basilisk_spec(case: str, model, r) -> dict:
                           "isp": th.isp, "exit_radius": th.exit_radius,
                           "on_time": model.duration + 100.0})
     att = sc.initial.attitude
-    mu = None if model.kernel.gravity_model == 0 else model.kernel.mu
+    mu = None if model.kernel.gravity.model == 0 else model.kernel.gravity.mu
     steps = list(spec["basilisk_steps"])
     runs = [{"step": h, "update_only": False} for h in steps]
     if spec["basilisk_ref_step"] is not None:
