@@ -35,6 +35,7 @@ from propdyn.scenarios.field_paths import (  # noqa: F401  (re-exported for olde
 from propdyn.engine.formulas import (  # noqa: F401 - stated once, pure Python
     G0, TANK_MODELS, cylinder_full_mass, max_mass_flow, sphere_full_mass,
 )
+from propdyn.engine import pressure_formulas as pf
 
 UNIT_TOLERANCE = 1e-6  # unit vectors and orthonormal frames, as the format promises
 SYMMETRY_TOLERANCE = 1e-9  # relative to the largest entry of the matrix
@@ -364,6 +365,71 @@ class Hub(StrictModel):
     inertia_Bc_B: InertiaMatrix = Field(description="[kg m^2] about the hub centre of mass")
 
 
+# ------------------------------------------------------------------ tank pressurisation
+
+ROOM_TEMPERATURE_K = 293.15  # [K] GMAT's default tank temperature, 20 degrees Celsius
+MAX_POLYTROPIC_EXPONENT = 5.0 / 3.0 + 1e-9  # a monatomic gas's adiabatic exponent
+PolytropicExponent = Annotated[Positive, _within(1.0, MAX_POLYTROPIC_EXPONENT,
+                                                 "between isothermal (1) and adiabatic for a "
+                                                 "monatomic gas such as helium (5/3)")]
+
+
+class GasBase(StrictModel):
+    temperature_K: Positive = Field(ROOM_TEMPERATURE_K,
+                                    description="[K] initial temperature of the tank's gas")
+    volume: Positive | None = Field(
+        None, description="[m^3] tank volume (gas + propellant); default: the tank "
+                          "geometry's, when it is fixed")
+    density: Positive | None = Field(
+        None, description="[kg/m^3] propellant density; default: the tank's `density`")
+
+
+class RegulatedGas(GasBase):
+    """Feed pressure held constant by a regulator (the default; no pressure: not modelled)."""
+
+    model: Literal["regulated"] = "regulated"
+    pressure: Positive | None = Field(
+        None, description="[Pa] the constant feed pressure (needed only by a thruster whose "
+                          "performance depends on it)")
+
+
+class BlowdownGas(GasBase):
+    """Ullage gas expanding as the propellant leaves: p V_g^n = p0 V_g0^n."""
+
+    model: Literal["blowdown"]
+    pressure: Positive = Field(description="[Pa] initial tank pressure")
+    polytropic_exponent: PolytropicExponent = Field(
+        1.0, description="n of p V^n = const: 1 isothermal (Boyle, as GMAT), gamma adiabatic")
+
+
+class RegulatedThenBlowdownGas(GasBase):
+    """A pressurant bottle feeds the ullage through a regulator until it falls to the set
+    pressure (lock-up); then bottle and ullage blow down together."""
+
+    model: Literal["regulated_then_blowdown"]
+    pressure: Positive = Field(description="[Pa] regulator set pressure (the tank's "
+                                           "pressure until lock-up)")
+    polytropic_exponent: PolytropicExponent = Field(
+        1.0, description="n of the pressurant's expansion: 1 isothermal, gamma adiabatic")
+    bottle_volume: Positive = Field(description="[m^3] pressurant bottle volume")
+    bottle_pressure: Positive = Field(description="[Pa] initial bottle pressure")
+    bottle_temperature_K: Positive = Field(ROOM_TEMPERATURE_K,
+                                           description="[K] initial bottle gas temperature")
+
+    @model_validator(mode="after")
+    def _bottle_above_set_pressure(self) -> RegulatedThenBlowdownGas:
+        if self.bottle_pressure <= self.pressure:
+            raise FieldProblems([(("bottle_pressure",), f"must exceed the regulator's set "
+                                  f"pressure {self.pressure:.6g} Pa; got "
+                                  f"{self.bottle_pressure:.6g} Pa (the regulator could "
+                                  f"never hold it)")])
+        return self
+
+
+Pressurisation = Annotated[Union[RegulatedGas, BlowdownGas, RegulatedThenBlowdownGas],
+                           Field(discriminator="model")]
+
+
 # ----------------------------------------------------------------------------------- tanks
 
 
@@ -373,11 +439,71 @@ class TankBase(StrictModel):
     mass: Positive = Field(description="[kg] initial propellant")
     r_TB_B: Vec3 = Field(description="[m] tank centre from B")
     dcm_TB: RotationMatrix = Field(IDENTITY33, description="[TB]: v_T = [TB] v_B")
+    pressurisation: Pressurisation = Field(
+        default_factory=RegulatedGas, description="the tank's feed pressure (issue 16)")
+
+    def fixed_volume(self) -> float | None:
+        """[m^3] the volume of the tank geometry, when it does not change with the fill."""
+        return None
+
+    def gas_parameters(self) -> list[float]:
+        """The kernel's row of pressure_formulas.GAS_PARAMETERS for this tank (validated)."""
+        g = self.pressurisation
+        nan = math.nan
+        if g.model == "regulated":
+            return pf.gas_parameters(nan, nan, nan if g.pressure is None else g.pressure,
+                                     g.temperature_K, 1.0, self.mass)
+        volume = g.volume if g.volume is not None else self.fixed_volume()
+        density = g.density if g.density is not None else getattr(self, "density", None)
+        bottle = ((g.bottle_volume, g.bottle_pressure, g.bottle_temperature_K)
+                  if g.model == "regulated_then_blowdown" else (0.0, 0.0, 0.0))
+        return pf.gas_parameters(volume, density, g.pressure, g.temperature_K,
+                                 g.polytropic_exponent, self.mass, *bottle)
+
+    @model_validator(mode="after")
+    def _gas_fits(self) -> TankBase:
+        g = self.pressurisation
+        if g.model == "regulated":
+            return self
+        where = ("pressurisation",)
+        problems = []
+        if g.volume is None and self.fixed_volume() is None:
+            problems.append((where + ("volume",), f"required: a {self.model} tank has no "
+                             "fixed volume to take the gas volume from"))
+        if g.density is None and getattr(self, "density", None) is None:
+            problems.append((where + ("density",), f"required: a {self.model} tank states "
+                             "no propellant density (the ullage is volume - mass / density)"))
+        _raise_if_any(problems)
+        row = self.gas_parameters()
+        if row[pf.GAS_INITIAL_ULLAGE] <= 0.0:
+            problems.append((where, f"no room for gas: {self.mass:.6g} kg of propellant at "
+                             f"{row[pf.GAS_DENSITY]:.6g} kg/m^3 fill "
+                             f"{self.mass / row[pf.GAS_DENSITY]:.6g} m^3 of the "
+                             f"{row[pf.GAS_VOLUME]:.6g} m^3 tank"))
+        _raise_if_any(problems)
+        return self
+
+    def pressure_range(self) -> tuple[float, float]:
+        """[Pa] (lowest, highest) feed pressure this tank can have (at empty, at t = 0);
+        NaN when no pressure is stated."""
+        code = pf.PRESSURISATION_MODELS.index(self.pressurisation.model)
+        row = self.gas_parameters()
+        return pf.gas_state(code, row, 0.0)[0], pf.gas_state(code, row, self.mass)[0]
+
+    def temperature_range(self) -> tuple[float, float]:
+        """[K] (lowest, highest) temperature of the tank's gas over its emptying."""
+        code = pf.PRESSURISATION_MODELS.index(self.pressurisation.model)
+        row = self.gas_parameters()
+        ends = [pf.gas_state(code, row, m)[2] for m in (0.0, self.mass)]
+        return min(ends), max(ends)
 
 
 class ConstantVolumeTank(TankBase):
     model: Literal["constant_volume"]
     radius: Positive = Field(description="[m] sphere radius (fixed)")
+
+    def fixed_volume(self) -> float:
+        return sphere_full_mass(self.radius, 1.0)  # the sphere's volume
 
 
 class ConstantDensityTank(TankBase):
@@ -389,6 +515,9 @@ class EmptyingTank(TankBase):
     model: Literal["emptying"]
     radius: Positive = Field(description="[m] sphere radius")
     density: Positive = Field(description="[kg/m^3]")
+
+    def fixed_volume(self) -> float:
+        return sphere_full_mass(self.radius, 1.0)  # the sphere's volume
 
     @property
     def full_mass(self) -> float:
@@ -438,6 +567,66 @@ Tank = Annotated[
 # ----------------------------------------------------------------------- thrusters, burns
 
 
+class ConstantPerformance(StrictModel):
+    """`thrust` and `isp` whatever the feed pressure (the default)."""
+
+    model: Literal["constant"] = "constant"
+
+
+def _ascending(values: tuple[float, ...]) -> tuple[float, ...]:
+    if any(b <= a for a, b in zip(values, values[1:])):
+        raise ValueError(f"must increase strictly; got {_fmt(values)}")
+    return values
+
+
+class TablePerformance(StrictModel):
+    """Thrust and Isp at full throttle against feed pressure, interpolated linearly."""
+
+    model: Literal["table"]
+    pressure: Annotated[tuple[Positive, ...], Field(min_length=2),
+                        AfterValidator(_ascending)] = Field(
+        description="[Pa] feed pressures, increasing")
+    thrust: Annotated[tuple[Positive, ...], Field(min_length=2)] = Field(
+        description="[N] full-throttle thrust at each pressure")
+    isp: Annotated[tuple[Positive, ...], Field(min_length=2)] = Field(
+        description="[s] specific impulse at each pressure")
+    extrapolate: bool = Field(False, description="continue the end segments beyond the "
+                                                 "table (else a pressure outside it is an "
+                                                 "error)")
+
+    @model_validator(mode="after")
+    def _same_lengths(self) -> TablePerformance:
+        n = len(self.pressure)
+        _raise_if_any([((key,), f"needs one value per pressure ({n}); got "
+                                f"{len(getattr(self, key))}")
+                       for key in ("thrust", "isp") if len(getattr(self, key)) != n])
+        return self
+
+
+GmatCoefficients = Annotated[tuple[Real, ...], Field(min_length=1,
+                                                     max_length=pf.N_GMAT_COEFFICIENTS)]
+
+
+class PolynomialPerformance(StrictModel):
+    """GMAT's ChemicalThruster polynomials, in GMAT's units (kPa, degrees Celsius)."""
+
+    model: Literal["polynomial"]
+    thrust_coefficients: GmatCoefficients = Field(
+        description="GMAT's C1..C16 (N; P in kPa, T in Celsius); missing ones are 0")
+    isp_coefficients: GmatCoefficients = Field(
+        description="GMAT's K1..K16 (s; P in kPa, T in Celsius); missing ones are 0")
+    reference_temperature_C: Real = Field(
+        20.0, description="[Celsius] GMAT's RefTemperature of T / T_ref (GMAT's default 20)")
+
+    def coefficients(self) -> tuple[list[float], list[float]]:
+        pad = lambda c: list(c) + [0.0] * (pf.N_GMAT_COEFFICIENTS - len(c))  # noqa: E731
+        return pad(self.thrust_coefficients), pad(self.isp_coefficients)
+
+
+Performance = Annotated[Union[ConstantPerformance, TablePerformance, PolynomialPerformance],
+                        Field(discriminator="model")]
+
+
 class Thruster(StrictModel):
     name: Name
     r_NB_B: Vec3 = Field(description="[m] nozzle exit centre from B")
@@ -452,6 +641,10 @@ class Thruster(StrictModel):
     model: Literal["impulsive", "ramping"] = "impulsive"
     ramp_time: Positive | None = Field(None, description="[s] ramping only")
     feed: Feed = Field(description="its column of [A]: share drawn from each tank")
+    performance: Performance = Field(
+        default_factory=ConstantPerformance,
+        description="thrust and Isp against feed pressure (issue 16); `thrust` and `isp` "
+                    "stay the rated values the flight software maps with")
 
     @property
     def max_mass_flow(self) -> float:
@@ -631,7 +824,7 @@ class Scenario(StrictModel):
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         checks = (_unique_names, _feeds_name_tanks, _burns_fit, _valves_fit, _pendulum_tanks,
-                  _pendulum_shares,
+                  _pendulum_shares, _performance_fits_feed,
                   _control_thrusters, _orbit_fits_environment, _velocity_needs_orbit,
                   _dispersions_resolve, _rotation_fits)
         _raise_if_any([problem for check in checks for problem in check(self)])
@@ -658,6 +851,72 @@ def _feeds_name_tanks(s: Scenario) -> list[tuple[Loc, str]]:
             problems += [((section, index, "feed", name), _unknown("tank", name, tanks))
                          for name in item.feed if name not in tanks]
     return problems
+
+
+PERFORMANCE_SAMPLES = 201  # feed pressures at which a performance is checked positive
+
+
+def _performance_fits_feed(s: Scenario) -> list[tuple[Loc, str]]:
+    """A pressure-dependent thruster: every tank that can feed it (its feed and its valves')
+    states a pressure; its table covers every feed pressure they can reach (the share-
+    weighted mean lies between the lowest tank's at empty and the highest's at t = 0)
+    unless it extrapolates; thrust and Isp stay positive over that range."""
+    tanks = {t.name: t for t in s.tank}
+    problems = []
+    for index, th in enumerate(s.thruster):
+        perf = th.performance
+        if perf.model == "constant":
+            continue
+        where = ("thruster", index, "performance")
+        names = set(th.feed) | {n for v in s.valve if v.thruster == th.name for n in v.feed}
+        feeding = [tanks[n] for n in sorted(names) if n in tanks]
+        silent = [t.name for t in feeding if math.isnan(t.pressure_range()[1])]
+        if silent:
+            problems.append((where, "depends on the feed pressure, but tank(s) "
+                             f"{', '.join(map(repr, silent))} state none: give "
+                             "[tank.pressurisation] a pressure"))
+            continue
+        if not feeding:
+            continue
+        low = min(t.pressure_range()[0] for t in feeding)
+        high = max(t.pressure_range()[1] for t in feeding)
+        if perf.model == "table" and not perf.extrapolate and (
+                low < perf.pressure[0] * (1 - FILL_TOLERANCE)
+                or high > perf.pressure[-1] * (1 + FILL_TOLERANCE)):
+            problems.append((where + ("pressure",), f"the table covers {perf.pressure[0]:.6g}"
+                             f" to {perf.pressure[-1]:.6g} Pa, but the feed pressure can range "
+                             f"from {low:.6g} to {high:.6g} Pa: extend it or set "
+                             "extrapolate = true"))
+            continue
+        problems += _performance_positive(perf, where, low, high, feeding)
+    return problems
+
+
+def _performance_positive(perf, where: Loc, low: float, high: float,
+                          feeding: list) -> list[tuple[Loc, str]]:
+    t_low = min(t.temperature_range()[0] for t in feeding)
+    t_high = max(t.temperature_range()[1] for t in feeding)
+    pressures = np.linspace(low, high, PERFORMANCE_SAMPLES)
+    for p in pressures:
+        for T in (t_low, t_high):
+            if perf.model == "table":
+                F, _, I, _ = pf.table_performance(
+                    p, perf.pressure, perf.thrust, perf.isp, len(perf.pressure),
+                    perf.extrapolate)
+            else:
+                c, k = perf.coefficients()
+                try:  # (float: a negative power of a fractional exponent is complex)
+                    F = float(pf.gmat_polynomial(c, p * 1e-3, T - pf.CELSIUS_ZERO,
+                                                 perf.reference_temperature_C)[0])
+                    I = float(pf.gmat_polynomial(k, p * 1e-3, T - pf.CELSIUS_ZERO,
+                                                 perf.reference_temperature_C)[0])
+                except (ValueError, ZeroDivisionError, OverflowError, TypeError):
+                    F = I = math.nan
+            if not (math.isfinite(F) and math.isfinite(I) and F > 0.0 and I > 0.0):
+                return [(where, f"thrust {F:.6g} N and Isp {I:.6g} s at {p:.6g} Pa and "
+                                f"{T:.6g} K (a feed it can have): both must be positive "
+                                "and finite")]
+    return []
 
 
 def _unknown(kind: str, name: str, known: set[str]) -> str:
