@@ -7,11 +7,13 @@ validated; what is checked here is only what needs the compiled arrays.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
 from propdyn.engine.effectors.hub import O as HUB_OUT
 from propdyn.engine.formulas import G0, TANK_GEOMETRY, TANK_MODELS
+from propdyn.engine import pressure_formulas as pf
 from propdyn.engine.flight_software.spec import FlightSoftwareSpec, compile_flight_software
 from propdyn.engine.model import (
     GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, MASS_MODELS, GravityParams, HubParams, KernelModel,
@@ -42,6 +44,8 @@ class CompiledModel:
     description: str = ""
     extras: dict = field(default_factory=dict)
     flight_software: FlightSoftwareSpec | None = None  # [control] and pointed burns
+    mixture: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (n_thr,)
+    leak_start: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n_thr,) inf: none
 
 
 def _vec(v) -> np.ndarray:
@@ -84,26 +88,93 @@ def _tanks(tanks, pend: PendulumParams) -> TankParams:
     for i, t in enumerate(tanks):  # each model has only the geometry it reads
         given = t.model_dump(include=set(TANK_GEOMETRY))
         geometry[i] = [float(given.get(name, 0.0)) for name in TANK_GEOMETRY]
+    gas = np.array([t.gas_parameters() for t in tanks]).reshape(n, len(pf.GAS_PARAMETERS))
+    gas_model = np.array([pf.PRESSURISATION_MODELS.index(t.pressurisation.model)
+                          for t in tanks], dtype=np.int64)
+    lockup = np.array([pf.lockup_mass(row) if code == pf.REGULATED_THEN_BLOWDOWN else -1.0
+                       for code, row in zip(gas_model, gas)])
     return TankParams(
         n=n, model=np.array([TANK_MODELS.index(t.model) for t in tanks], dtype=np.int64),
         geometry=geometry, r_TB_B=np.array([_vec(t.r_TB_B) for t in tanks]).reshape(n, 3),
         dcm_TB=np.array([_mat(t.dcm_TB) for t in tanks]).reshape(n, 3, 3),
-        rigid_share=rigid_share)
+        rigid_share=rigid_share, gas_model=gas_model, gas=gas, lockup_mass=lockup.reshape(n))
 
 
-def _thrusters(thrusters) -> tuple[ThrusterParams, np.ndarray]:
-    n = len(thrusters)
-    e = np.array([_vec(th.exhaust_B) / np.linalg.norm(_vec(th.exhaust_B)) for th in thrusters]
+def _leak_nozzles(leaks, tanks) -> list[SimpleNamespace]:
+    """Each [[leak]] as the nozzle that carries it (after the thrusters): its point and
+    venting direction, its constant flow (rate, jet speed) or its orifice (Cd A, density,
+    ambient pressure; pressurisation.full_throttle), a point exit (no [K] disc); isotropic:
+    no jet (exhaust speed 0), the mass leaves with the local velocity."""
+    by_name = {t.name: t for t in tanks}
+    nozzles = []
+    for leak in leaks:
+        tank = by_name[leak.tank]
+        directed = leak.direction_B is not None
+        orifice = leak.model == "orifice"
+        nozzles.append(SimpleNamespace(
+            name=leak.name, r_NB_B=leak.r_LB_B,
+            exhaust_B=leak.direction_B if directed else (0.0, 0.0, 1.0), exit_radius=0.0,
+            max_mass_flow=0.0 if orifice else float(leak.rate),
+            # an orifice's speed follows from the pressure: 1 marks it directed
+            speed=(1.0 if orifice else float(leak.speed)) if directed else 0.0,
+            orifice=((leak.discharge_coefficient * leak.area, tank.propellant_density(),
+                      leak.ambient_pressure) if orifice else (0.0, 0.0, 0.0)),
+            perf_code=pf.PERF_ORIFICE if orifice else pf.PERF_CONSTANT,
+            feed={leak.tank: 1.0}, start=float(leak.start)))
+    return nozzles
+
+
+def _thrusters(thrusters, leaks=()) -> tuple[ThrusterParams, np.ndarray]:
+    n = len(thrusters) + len(leaks)
+    nozzles = list(thrusters) + list(leaks)
+    e = np.array([_vec(th.exhaust_B) / np.linalg.norm(_vec(th.exhaust_B)) for th in nozzles]
                  ).reshape(n, 3)
-    c = np.array([th.isp * G0 for th in thrusters])
+    c = np.array([th.isp * G0 for th in thrusters] + [lk.speed for lk in leaks])
+    perf = _performance(thrusters)
+    k = len(thrusters)
+    perf["perf_model"] = np.concatenate([perf["perf_model"],
+                                         [lk.perf_code for lk in leaks]]).astype(np.int64)
+    for key in ("table", "table_n", "extrapolate", "poly", "t_ref"):
+        pad = np.zeros((len(leaks), *perf[key].shape[1:]), dtype=perf[key].dtype)
+        perf[key] = np.concatenate([perf[key], pad])
+    perf["pressure_fed"] = bool(np.any(perf["perf_model"] != pf.PERF_CONSTANT))
+    orifice = np.zeros((n, 3))
+    for i, lk in enumerate(leaks):
+        orifice[k + i] = lk.orifice
     params = ThrusterParams(
-        n=n, r_NB_B=np.array([_vec(th.r_NB_B) for th in thrusters]).reshape(n, 3),
-        exhaust_B=e, max_flow=np.array([th.max_mass_flow for th in thrusters]),  # eq. 27
+        n=n, r_NB_B=np.array([_vec(th.r_NB_B) for th in nozzles]).reshape(n, 3),
+        exhaust_B=e, max_flow=np.array([th.max_mass_flow for th in nozzles]),  # eq. 27
         exhaust_speed=c,
         disc_J_B=np.array([nozzle_disc_moment(e[j], th.exit_radius)
-                           for j, th in enumerate(thrusters)]).reshape(n, 3, 3))
-    ramp = np.array([float(th.ramp_time) if th.model == "ramping" else 0.0 for th in thrusters])
+                           for j, th in enumerate(nozzles)]).reshape(n, 3, 3),
+        orifice=orifice, **perf)
+    ramp = np.array([float(th.ramp_time) if th.model == "ramping" else 0.0 for th in thrusters]
+                    + [0.0] * len(leaks))
     return params, ramp
+
+
+def _performance(thrusters) -> dict:
+    """The ThrusterParams fields of thrust and Isp against feed pressure (issue 16)."""
+    n = len(thrusters)
+    perfs = [th.performance for th in thrusters]
+    rows = max([len(p.pressure) for p in perfs if p.model == "table"], default=1)
+    table = np.zeros((n, 3, rows))
+    table_n = np.zeros(n, dtype=np.int64)
+    poly = np.zeros((n, 2, pf.N_GMAT_COEFFICIENTS))
+    t_ref = np.full(n, 20.0)
+    extrapolate = np.zeros(n, dtype=np.bool_)
+    for j, p in enumerate(perfs):
+        if p.model == "table":
+            k = len(p.pressure)
+            table[j, :, :k] = [p.pressure, p.thrust, p.isp]
+            table_n[j], extrapolate[j] = k, p.extrapolate
+        elif p.model == "polynomial":
+            poly[j] = p.coefficients()
+            t_ref[j] = p.reference_temperature_C
+    codes = np.array([pf.PERFORMANCE_MODELS.index(p.model) for p in perfs], dtype=np.int64)
+    return dict(perf_model=codes.reshape(n), table=table, table_n=table_n,
+                extrapolate=extrapolate, poly=poly, t_ref=t_ref,
+                pressure_fed=bool(np.any(codes != pf.PERF_CONSTANT)))
 
 
 def _pendulums(pendulums, tanks) -> PendulumParams:
@@ -173,14 +244,15 @@ def _flight_software_extras(spec: FlightSoftwareSpec | None) -> dict:
 def compile_model(scenario, source: str | None = None) -> CompiledModel:
     """`source` names the file in errors found here (default: the scenario's name)."""
     tanks, thrusters, pendulums = scenario.tank, scenario.thruster, scenario.pendulum
+    leaks = _leak_nozzles(scenario.leak, tanks)  # carried as nozzles after the thrusters
     tank_names = [t.name for t in tanks]
-    thr_names = [t.name for t in thrusters]
+    thr_names = [t.name for t in thrusters] + [lk.name for lk in leaks]
     layout = StateLayout(tank_names, [p.name for p in pendulums], thr_names)
 
     grav = _gravity(scenario.environment)
-    thr, ramp = _thrusters(thrusters)
-    A0 = np.zeros((len(tanks), len(thrusters)))
-    for j, th in enumerate(thrusters):
+    thr, ramp = _thrusters(thrusters, leaks)
+    A0 = np.zeros((len(tanks), len(thr_names)))
+    for j, th in enumerate(list(thrusters) + leaks):
         A0[:, j] = _mixing_column(th.feed, tank_names)
 
     sim = scenario.simulation
@@ -221,4 +293,7 @@ def compile_model(scenario, source: str | None = None) -> CompiledModel:
         burns=burns, valves=valves, ramp_times=ramp, pend_P0_B=pend_P0_B, name=scenario.name,
         description=scenario.description,
         extras=_flight_software_extras(flight), flight_software=flight,
+        mixture=np.array([th.feed_mode == "mixture" for th in thrusters] + [False] * len(leaks),
+                         dtype=bool),
+        leak_start=np.array([np.inf] * len(thrusters) + [lk.start for lk in leaks]),
     )

@@ -32,13 +32,14 @@ from propdyn.engine.gnc.compiled_tick import (
     N_SPELLS, N_TICKS, SPELL_CAPACITY, ideal_torque, needs_acceleration, segment_throttles, tick,
 )
 from propdyn.engine.model import Segment
-from propdyn.engine.schedule import first_empty_time
+from propdyn.engine.effectors.pressurisation import EVENT_EMPTY, next_tank_event
 from propdyn.engine.stepping.dop853 import dop853_segment
 from propdyn.engine.stepping.rk4 import rk4_segment
 from propdyn.engine.stepping.segment import PAUSED, REACHED_END, outputs, rhs, sample_row
 from propdyn.engine.stepping.switches import PENDULUM_SWITCH_LIMIT
 
 TANK_EMPTY = 5  # stopped exactly where tank `tank` runs dry (after stepping.segment's codes)
+LOCK_UP = 6  # stopped exactly where tank `tank`'s regulator locks up (issue 16)
 
 
 class Grid(NamedTuple):
@@ -92,18 +93,11 @@ def segment_between(t0, t1, base, law, busy, fsw):
 
 @njit(cache=True)
 def time_to_first_empty(seg, x, m, empty, horizon):
-    """(tau, tank) of the first tank to run dry within `horizon` of seg.t0, else (inf, -1)."""
-    nu = np.maximum(seg.thr_a, 0.0) * m.thrusters.max_flow  # per unit share (thrusters.state)
-    nudot = seg.thr_b * m.thrusters.max_flow
-    best, who = np.inf, -1
-    for i in range(m.tanks.n):
-        if empty[i]:
-            continue
-        tau = first_empty_time(x[m.at.i_tank + i], -(seg.A[i] @ nu), -(seg.A[i] @ nudot),
-                               horizon)
-        if tau < best:
-            best, who = tau, i
-    return best, who
+    """(tau, tank, kind) of the first tank to run dry or lock up within `horizon` of
+    seg.t0, else (inf, -1, -1) (effectors/pressurisation.next_tank_event)."""
+    return next_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,
+                           x[m.at.i_tank:m.at.i_tank + m.tanks.n].copy(), m.tanks,
+                           m.thrusters, empty, horizon)
 
 
 @njit(cache=True)
@@ -119,9 +113,9 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
     """Advance from t towards t_end (see the module note). `f`, `h`: the derivative at t of
     an interrupted segment (else empty) and the step-size estimate carried over (<= 0:
     estimate one); samples[k:] are still to take; `empty` marks the dry tanks; `segments`
-    (1,) counts the segments integrated; `inside` (4,) is the segment a pause or a full
-    buffer interrupted (flag, start, stop, tank that runs dry there or -1): it is resumed
-    exactly, as `carry` (3,) resumes RK4's stretch (stepping/rk4.rk4_segment), so that
+    (1,) counts the segments integrated; `inside` (5,) is the segment a pause or a full
+    buffer interrupted (flag, start, stop, tank that runs dry there or -1, kind of that
+    event): it is resumed exactly, as `carry` (3,) resumes RK4's stretch (stepping/rk4.rk4_segment), so that
     pausing changes nothing. `base` must be the same Segment on every call of one stretch.
     Returns (status, t, x, f, h, k, n_rows, tank)."""
     n_buf = buffer.shape[0]
@@ -129,7 +123,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
     evals0 = counters[0]
     status = REACHED_END
     tank = -1
-    t0, t_stop, who = t, t_end, -1
+    t0, t_stop, who, kind = t, t_end, -1, -1
     while t < t_end:
         if max_evals > 0 and counters[0] - evals0 >= max_evals:
             status = PAUSED
@@ -163,7 +157,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
                 n_rows += 1
                 k += 1
         if resuming:  # the segment interrupted on the last call, exactly as it was
-            t0, t_stop, who = inside[1], inside[2], int(inside[3])
+            t0, t_stop, who, kind = inside[1], inside[2], int(inside[3]), int(inside[4])
             inside[0] = 0.0
         else:
             t0 = t
@@ -171,7 +165,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
         t_next = next_corner(t0, grid, fsw.counts[N_TICKS], t_end)
         seg = segment_between(t0, t_next, base, law, busy, fsw)
         if not resuming:
-            tau, who = time_to_first_empty(seg, x, m, empty, t_next - t0)
+            tau, who, kind = time_to_first_empty(seg, x, m, empty, t_next - t0)
             t_stop = t0 + tau if who >= 0 else t_next
             segments[0] += 1
         n0, h0, steps0, rejected0 = n_rows, h, counters[1], counters[2]
@@ -198,10 +192,11 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
         if st != REACHED_END:
             if t < t_stop:  # paused or the buffer full inside the segment: resume it
                 inside[0], inside[1], inside[2], inside[3] = 1.0, t0, t_stop, float(who)
+                inside[4] = float(kind)
             status = st
             break
         if who >= 0 and t >= t_stop:
-            status = TANK_EMPTY
+            status = TANK_EMPTY if kind == EVENT_EMPTY else LOCK_UP
             tank = who
             break
     # a sample at a tick still to run is taken again after it, on the next call
@@ -236,7 +231,7 @@ class ClosedLoop:
         self.k = 0  # next sample to take
         self.segments = np.zeros(1, dtype=np.int64)
         self.carry = np.zeros(3)  # an RK4 stretch interrupted by a pause
-        self.inside = np.zeros(4)  # a segment interrupted by a pause or a full buffer
+        self.inside = np.zeros(5)  # a segment interrupted by a pause or a full buffer
         self.f = np.empty(0)  # the derivative there
 
     def advance(self, run, base, t, x, t_end, counters, max_evals, on_block):
@@ -311,14 +306,14 @@ class ClosedLoop:
                     self.k += 1
             t_next = next_corner(t, grid, int(fsw.counts[N_TICKS]), t_end)
             seg = segment_between(t, t_next, base, law, self.busy, fsw)
-            tau, who = time_to_first_empty(seg, x, k, run.empty, t_next - t)
+            tau, who, kind = time_to_first_empty(seg, x, k, run.empty, t_next - t)
             t_stop = t + tau if who >= 0 else t_next
             self.segments[0] += 1
             t, x = step(seg, t, x, t_stop, lambda ts, xs, seg=seg: emit(
                 ts, outputs(ts, xs, k, seg, run.n_out)))
             self.k = int(np.searchsorted(run.samples, t, side="right"))
             if who >= 0 and t >= t_stop:
-                status, tank = TANK_EMPTY, who
+                status, tank = (TANK_EMPTY if kind == EVENT_EMPTY else LOCK_UP), who
                 break
         else:
             status, tank = REACHED_END, -1

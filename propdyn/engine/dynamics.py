@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from propdyn.engine.effectors import (
-    flow_lines, gravity, hub, pendulums, pointing, tanks, thrusters,
+    flow_lines, gravity, hub, pendulums, pointing, pressurisation, tanks, thrusters,
 )
 from propdyn.engine.effectors.contract import (
     M, MDOT, Q, Body, rigid_terms, zero_momenta, zero_sums,
@@ -56,8 +56,10 @@ def coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
     body = Body(x[X.omega_BN_B:X.omega_BN_B + 3], mrp_to_dcm(x[X.sigma_BN:X.sigma_BN + 3]),
                 m.mass_model == MASS_MODEL_FULL)
     # (a kind with no instance is skipped: each array a call passes costs a reference count)
+    if tk.n and (thr.pressure_fed or want_out):
+        pressurisation.fill_gas(x, tk, at, td)  # tank gas from the masses (issue 16)
     if thr.n:
-        thrusters.state(t, thr, seg.t0, seg.thr_a, seg.thr_b, A, fl)  # nozzle outflows
+        thrusters.state(t, thr, seg.t0, seg.thr_a, seg.thr_b, A, fl, td)  # nozzle outflows
     if tk.n:
         tanks.state(x, tk, at, A, fl, td)  # fuel bodies
     if pend.n:
@@ -113,7 +115,7 @@ def coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
         hub.outputs(x, body, mp, mom, X_B, r_CN_N, gravity.potential_per_mass(m.gravity, r_CN_N),
                     P_exh, H_exh, out)
         tanks.outputs(x, tk, at, td, out)
-        thrusters.outputs(x, thr, at, fl, out)
+        thrusters.outputs(x, thr, at, fl, A, td, out)
         pendulums.outputs(x, pend, at, pd, out)
         pointing.outputs(at, aux, prescribed, out)
 

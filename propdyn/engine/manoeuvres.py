@@ -7,7 +7,8 @@ boundaries. From those and the first and last samples:
 - per burn i (in [[burn]] order): `burn_<i>_delta_v` (int T/m dt of its thruster over the
   burn), `burn_<i>_propellant` (that thruster's), `burn_<i>_propellant_all_thrusters`
   (every thruster's over the same window: the ACS share included), `burn_<i>_start_mass`,
-  `burn_<i>_tsiolkovsky_propellant` = m_start (1 - exp(-delta_v / (Isp g0))) (equal to
+  `burn_<i>_tsiolkovsky_propellant` = m_start (1 - exp(-delta_v / (Isp g0))) (constant-
+  performance thrusters only; equal to
   burn_<i>_propellant when nothing else fires), and around a central body
   `burn_<i>_plane_change_deg` (angle between B's orbit normals before and after);
 - with [control] thrusters: `propellant_used_control_thrusters` and
@@ -33,6 +34,7 @@ import numpy as np
 
 from propdyn.engine.model import GRAVITY_NONE
 from propdyn.engine.orbits import rv_to_elements
+from propdyn.engine.pressure_formulas import PERF_CONSTANT
 
 CIRCULAR_START_E = 0.01
 CIRCULAR_END_E = 0.05
@@ -105,8 +107,9 @@ class BurnLedger:
         out = {f"burn_{i}_delta_v": dv,
                f"burn_{i}_propellant": float(b.expelled[j] - a.expelled[j]),
                f"burn_{i}_propellant_all_thrusters": float(np.sum(b.expelled - a.expelled)),
-               f"burn_{i}_start_mass": a.mass,
-               f"burn_{i}_tsiolkovsky_propellant": a.mass * -math.expm1(-dv / c)}
+               f"burn_{i}_start_mass": a.mass}
+        if self.model.kernel.thrusters.perf_model[j] == PERF_CONSTANT:  # one Isp (issue 16)
+            out[f"burn_{i}_tsiolkovsky_propellant"] = a.mass * -math.expm1(-dv / c)
         if self.model.kernel.gravity.model != GRAVITY_NONE:
             out[f"burn_{i}_plane_change_deg"] = math.degrees(_angle(a.h_N, b.h_N))
         if self.cut[i]:

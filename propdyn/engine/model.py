@@ -90,7 +90,8 @@ class Workspace(NamedTuple):
 
 def new_workspace(kernel: KernelModel) -> Workspace:
     return Workspace(new_mass_props(), new_system(), new_momenta(),
-                     thrusters.new_data(kernel.thrusters.n), tanks.new_data(kernel.tanks.n),
+                     thrusters.new_data(kernel.thrusters.n, kernel.tanks.n),
+                     tanks.new_data(kernel.tanks.n),
                      pendulums.new_data(kernel.pendulums.n))
 
 

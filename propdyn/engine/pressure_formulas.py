@@ -50,6 +50,7 @@ GAS_PARAMETERS = ("volume", "density", "pressure", "temperature", "exponent",
 # thruster performance against feed pressure, in the order of their kernel codes
 PERFORMANCE_MODELS = ("constant", "table", "polynomial")
 PERF_CONSTANT, PERF_TABLE, PERF_POLYNOMIAL = range(3)
+PERF_ORIFICE = 3  # a leak through an orifice (scenario [[leak]], carried as a nozzle)
 N_GMAT_COEFFICIENTS = 16  # C1..C16 (thrust), K1..K16 (Isp)
 CELSIUS_ZERO = 273.15  # [K]
 
@@ -58,7 +59,7 @@ def gas_parameters(volume, density, pressure, temperature, exponent, mass,
                    bottle_volume=0.0, bottle_pressure=0.0, bottle_temperature=0.0):
     """The GAS_PARAMETERS row of a tank holding `mass` kg at t = 0: the given values, the
     initial ullage V_g0 = V - m0 / rho and, with a bottle, the lock-up ullage and bottle
-    temperature (module note). Unused entries are 0 (or NaN: no pressure stated)."""
+    temperature (module note). Unused entries are 0 (a pressure of 0: none stated)."""
     row = [0.0] * len(GAS_PARAMETERS)
     row[GAS_VOLUME], row[GAS_DENSITY], row[GAS_PRESSURE] = volume, density, pressure
     row[GAS_TEMPERATURE], row[GAS_EXPONENT] = temperature, exponent
@@ -81,11 +82,11 @@ def lockup_mass(row):
 
 def gas_state(model, row, m):
     """(p [Pa], dp/dm [Pa/kg], T [K], dT/dm [K/kg], V_g [m^3], p_b [Pa], T_b [K]) of a tank
-    holding m kg (module note). A regulated tank: its stated pressure, dp/dm = 0 (NaN where
-    nothing is stated); no bottle: p_b = T_b = NaN."""
-    nan = math.nan
+    holding m kg (module note). A regulated tank: its stated pressure (0: none stated),
+    dp/dm = 0, no ullage modelled (V_g = 0); no bottle: p_b = T_b = 0. (Zeros, not NaN: the
+    result files hold finite samples only.)"""
     if model == REGULATED:
-        return row[GAS_PRESSURE], 0.0, row[GAS_TEMPERATURE], 0.0, nan, nan, nan
+        return row[GAS_PRESSURE], 0.0, row[GAS_TEMPERATURE], 0.0, 0.0, 0.0, 0.0
     rho, n = row[GAS_DENSITY], row[GAS_EXPONENT]
     vg = row[GAS_VOLUME] - m / rho  # the ullage
     vg0 = row[GAS_INITIAL_ULLAGE]
@@ -94,7 +95,7 @@ def gas_state(model, row, m):
         r = vg0 / vg
         p = p0 * r ** n
         t = t0 * r ** (n - 1.0)
-        return p, n * p / (rho * vg), t, (n - 1.0) * t / (rho * vg), vg, nan, nan
+        return p, n * p / (rho * vg), t, (n - 1.0) * t / (rho * vg), vg, 0.0, 0.0
     vb, pb0, tb0 = row[BOTTLE_VOLUME], row[BOTTLE_PRESSURE], row[BOTTLE_TEMPERATURE]
     vg_lock = row[GAS_LOCKUP_ULLAGE]
     if vg <= vg_lock:  # regulated: the bottle's gas left expands polytropically
@@ -157,3 +158,15 @@ def gmat_polynomial(c, P, T, T_ref):
         dT += bracket * e * tau ** (e - 1.0) / T_ref
     return value, dP, dT
 
+
+
+def orifice_flow(cd_area, density, ambient, p):
+    """(Q [kg/s], dQ/dp, v [m/s], dv/dp) of liquid leaking through an orifice from a tank at
+    p [Pa] (Bernoulli, incompressible): v = sqrt(2 dp / rho), Q = Cd A rho v
+    = Cd A sqrt(2 rho dp), dp = p - ambient; nothing leaks when dp <= 0."""
+    dp = p - ambient
+    if not dp > 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    Q = cd_area * math.sqrt(2.0 * density * dp)
+    v = math.sqrt(2.0 * dp / density)
+    return Q, Q / (2.0 * dp), v, v / (2.0 * dp)

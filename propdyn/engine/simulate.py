@@ -20,13 +20,16 @@ import numpy as np
 
 from propdyn.engine.compile import CompiledModel, compile_model
 from propdyn import run_control
-from propdyn.engine.compiled_closed_loop import TANK_EMPTY
+from propdyn.engine.compiled_closed_loop import LOCK_UP, TANK_EMPTY
 from propdyn.engine.flight_software.runtime import FlightSoftware, HeldOutputWriter
 from propdyn.engine.manoeuvres import BurnLedger
 from propdyn.engine.model import POINT_FREE, Segment, new_workspace
 from propdyn.engine.output import MemorySink, Result, RunStats, Sink
 from propdyn.engine.dynamics import slaved_state
-from propdyn.engine.schedule import breakpoints, first_empty_time, mixing_at, throttles
+from propdyn.engine.effectors.pressurisation import (
+    EVENT_EMPTY, EVENT_LOCKUP, corner_mass, next_tank_event,
+)
+from propdyn.engine.schedule import breakpoints, mixing_at, throttles
 from propdyn.engine.series import SeriesWriter, conserved_quantities, series_layout
 from propdyn.engine.stepping.dop853 import dop853_segment
 from propdyn.engine.stepping.rk4 import rk4_segment
@@ -84,7 +87,10 @@ class _Run:
         with `shared_frames`: the closed loop switches them in place), slaved pointing."""
         m = self.model
         a, b = throttles(m.burns, m.ramp_times, m.kernel.thrusters.n, t0, t1)
+        a[m.leak_start <= t0] = 1.0  # open leaks (nozzles after the thrusters, issue 16)
         A = mixing_at(m.A0, m.valves, t0)
+        # a mixture (bipropellant) thruster stops when any of its tanks is empty
+        A[:, m.mixture & (A[self.empty, :] > 0.0).any(axis=0)] = 0.0
         A[self.empty, :] = 0.0
         mode, R = self.fsw.pointing(t0, t1)  # prescribed pointing: slaved attitude
         frames = self.pend_P_B if shared_frames else self.pend_P_B.copy()
@@ -100,19 +106,28 @@ class _Run:
         log = sorted(self.log + self.fsw.events(), key=lambda e: e[0])
         return [f"t={t:.9g} s: {text}" for t, text in log]
 
-    def time_to_first_empty(self, seg: Segment, x: np.ndarray, horizon: float) -> tuple[float, int]:
+    def next_tank_event(self, seg: Segment, x: np.ndarray,
+                        horizon: float) -> tuple[float, int, int]:
+        """(tau, tank, kind): the first tank to run dry or lock up within `horizon`."""
         k = self.model.kernel
-        nu = np.maximum(seg.thr_a, 0.0) * k.thrusters.max_flow  # per unit share (thrusters.state)
-        nudot = seg.thr_b * k.thrusters.max_flow
-        best, who = np.inf, -1
-        mass = x[self.model.layout.tanks]
-        for i in range(k.tanks.n):
-            if self.empty[i]:
-                continue
-            tau = first_empty_time(mass[i], -(seg.A[i] @ nu), -(seg.A[i] @ nudot), horizon)
-            if tau < best:
-                best, who = tau, i
-        return best, who
+        return next_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,
+                               x[self.model.layout.tanks].copy(), k.tanks, k.thrusters,
+                               self.empty, horizon)
+
+    def tank_event(self, x: np.ndarray, t: float, tank: int, kind: int) -> None:
+        """At a tank event: its mass set exactly to the corner (0, or the lock-up mass)."""
+        x[self.model.layout.tanks.start + tank] = corner_mass(self.model.kernel.tanks, tank, kind)
+        name = self.model.tank_names[tank]
+        if kind == EVENT_EMPTY:  # its thrusters lose that feed
+            self.empty[tank] = True
+            self.log.append((t, f"tank '{name}' empty"))
+            m = self.model
+            A = mixing_at(m.A0, m.valves, t)
+            for j in np.flatnonzero(m.mixture & (A[tank] > 0.0)):
+                self.log.append((t, f"thruster '{m.thruster_names[j]}' stopped: tank "
+                                    f"'{name}' of its mixture is empty"))
+        else:
+            self.log.append((t, f"tank '{name}' regulator lock-up"))
 
 
 def simulate(model: CompiledModel, sink: Sink | None = None,
@@ -171,7 +186,8 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
     model = run.model
     k = model.kernel
     x = model.x0.copy()
-    bps = breakpoints(model.burns, model.ramp_times, model.valves, model.duration)
+    bps = breakpoints(model.burns, model.ramp_times, model.valves, model.duration,
+                      model.leak_start[np.isfinite(model.leak_start)])
     first_end = bps[1] if len(bps) > 1 else model.duration
     run.ledger.mark(0.0, x)
     seg = run.segment(0.0, first_end)
@@ -183,7 +199,7 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
             run.ledger.mark(t, x)
             seg = run.segment(t, t_next)
             writer.release(t, x, seg)  # a sample at a pointing start: after the jump
-            tau, tank = run.time_to_first_empty(seg, x, t_next - t)
+            tau, tank, kind = run.next_tank_event(seg, x, t_next - t)
             t_stop = t + tau if tank >= 0 else t_next
             t, x = _advance(run, seg, t, x, t_stop, writer)
             run.t = t
@@ -191,11 +207,8 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
             run.frame_switches += switch_frames(x, k, seg, PENDULUM_SWITCH_LIMIT)
             run.pend_P_B[:] = seg.pend_P_B
             run.reached(t)
-            if tank >= 0 and t >= t_stop:
-                # exactly empty: its thrusters lose that feed
-                x[model.layout.tanks.start + tank] = 0.0
-                run.empty[tank] = True
-                run.log.append((t, f"tank '{model.tank_names[tank]}' empty"))
+            if tank >= 0 and t >= t_stop:  # exactly empty, or at lock-up
+                run.tank_event(x, t, tank, kind)
             if progress is not None:
                 progress(t, model.duration)
     run.ledger.mark(t, x)
@@ -209,7 +222,8 @@ def _integrate_closed_loop(run: _Run, writer, progress) -> None:
     tick and segment; Python is entered once per output block or work budget."""
     model, loop = run.model, run.fsw.loop
     x = model.x0.copy()
-    bps = breakpoints(model.burns, model.ramp_times, model.valves, model.duration)
+    bps = breakpoints(model.burns, model.ramp_times, model.valves, model.duration,
+                      model.leak_start[np.isfinite(model.leak_start)])
     counters = np.zeros(N_COUNTERS, dtype=np.int64)
     scipy_step = _scipy_step(run) if model.settings.method not in ("dop853", "rk4") else None
     t = 0.0
@@ -235,11 +249,10 @@ def _integrate_closed_loop(run: _Run, writer, progress) -> None:
                 if run.counters.steps + int(counters[1]) > MAX_STEPS:
                     raise StepSizeCollapsed(f"step budget exceeded ({MAX_STEPS} steps) at "
                                             f"t = {t:.9g} s: the run is stuck (stiff or unstable)")
-                if status == TANK_EMPTY:
-                    x[model.layout.tanks.start + tank] = 0.0  # exactly empty
-                    run.empty[tank] = True
-                    run.log.append((t, f"tank '{model.tank_names[tank]}' empty"))
-                    base = None  # its rows of [A] are zero from here
+                if status in (TANK_EMPTY, LOCK_UP):
+                    run.tank_event(x, t, tank, EVENT_EMPTY if status == TANK_EMPTY
+                                   else EVENT_LOCKUP)
+                    base = None  # an empty tank's rows of [A] are zero from here
                 run.reached(t)
                 if progress is not None:
                     progress(t, model.duration)
@@ -285,6 +298,10 @@ def scheduled_events(model: CompiledModel) -> list[tuple[float, str]]:
         else:
             events.append((end, f"{who} cut at the end of the run: {end - b.start:.9g} s of "
                                 f"{b.duration:.9g} s fired"))
+    for j in np.flatnonzero(np.isfinite(model.leak_start)):
+        if model.leak_start[j] < end:
+            events.append((float(model.leak_start[j]),
+                           f"leak '{model.thruster_names[j]}' open"))
     for v in model.valves:
         feed = ", ".join(f"{model.tank_names[i]} {share:g}" for i, share in enumerate(v.column)
                          if share != 0.0)

@@ -449,9 +449,8 @@ class TankBase(StrictModel):
     def gas_parameters(self) -> list[float]:
         """The kernel's row of pressure_formulas.GAS_PARAMETERS for this tank (validated)."""
         g = self.pressurisation
-        nan = math.nan
-        if g.model == "regulated":
-            return pf.gas_parameters(nan, nan, nan if g.pressure is None else g.pressure,
+        if g.model == "regulated":  # (no ullage modelled; a pressure of 0: none stated)
+            return pf.gas_parameters(0.0, 0.0, 0.0 if g.pressure is None else g.pressure,
                                      g.temperature_K, 1.0, self.mass)
         volume = g.volume if g.volume is not None else self.fixed_volume()
         density = g.density if g.density is not None else getattr(self, "density", None)
@@ -483,9 +482,14 @@ class TankBase(StrictModel):
         _raise_if_any(problems)
         return self
 
+    def propellant_density(self) -> float | None:
+        """[kg/m^3] the pressurisation's density, else the tank model's, else None."""
+        density = getattr(self.pressurisation, "density", None)
+        return density if density is not None else getattr(self, "density", None)
+
     def pressure_range(self) -> tuple[float, float]:
         """[Pa] (lowest, highest) feed pressure this tank can have (at empty, at t = 0);
-        NaN when no pressure is stated."""
+        0 when no pressure is stated."""
         code = pf.PRESSURISATION_MODELS.index(self.pressurisation.model)
         row = self.gas_parameters()
         return pf.gas_state(code, row, 0.0)[0], pf.gas_state(code, row, self.mass)[0]
@@ -641,6 +645,10 @@ class Thruster(StrictModel):
     model: Literal["impulsive", "ramping"] = "impulsive"
     ramp_time: Positive | None = Field(None, description="[s] ramping only")
     feed: Feed = Field(description="its column of [A]: share drawn from each tank")
+    feed_mode: Literal["parallel", "mixture"] = Field(
+        "parallel", description="parallel: tanks of one propellant, an empty one's share is "
+                                "lost; mixture: the shares are a mixture ratio of different "
+                                "propellants, the thruster stops when any tank runs dry")
     performance: Performance = Field(
         default_factory=ConstantPerformance,
         description="thrust and Isp against feed pressure (issue 16); `thrust` and `isp` "
@@ -650,6 +658,13 @@ class Thruster(StrictModel):
     def max_mass_flow(self) -> float:
         """[kg/s] outflow at full throttle: thrust = isp g0 mass_flow."""
         return max_mass_flow(self.thrust, self.isp)
+
+    @model_validator(mode="after")
+    def _mixture_of_two(self) -> Thruster:
+        if self.feed_mode == "mixture" and sum(1 for v in self.feed.values() if v > 0) < 2:
+            raise FieldProblems([(("feed",), "a mixture needs at least two tanks with a share "
+                                  "(e.g. { ox = 0.62, fuel = 0.38 })")])
+        return self
 
     @model_validator(mode="after")
     def _ramp_time_iff_ramping(self) -> Thruster:
@@ -689,6 +704,58 @@ class Valve(StrictModel):
     time: NonNegative = Field(description="[s] inside [0, simulation.duration]")
     thruster: str
     feed: Feed = Field(description="the thruster's new column of [A]")
+
+
+# ----------------------------------------------------------------------------------- leaks
+
+
+class Leak(StrictModel):
+    """Propellant leaving a tank outside any thruster (issue 16): at a constant rate, or
+    through an orifice, Q = Cd A sqrt(2 rho (p - p_ambient)), from `start` on; vented at
+    r_LB_B along direction_B (it pushes and twists the craft the other way), or
+    isotropically (no thrust: mass loss only). The engine carries it as a nozzle."""
+
+    name: Name
+    tank: str = Field(description="the tank that leaks")
+    model: Literal["constant", "orifice"]
+    rate: Positive | None = Field(None, description="[kg/s] constant model")
+    speed: Positive | None = Field(None, description="[m/s] jet speed of a directed constant "
+                                                     "leak (orifice: sqrt(2 dp / rho))")
+    discharge_coefficient: Annotated[Real, Field(gt=0, le=1)] = Field(
+        0.61, description="Cd of the orifice (0.61: a sharp-edged hole)")
+    area: Positive | None = Field(None, description="[m^2] orifice area")
+    ambient_pressure: NonNegative = Field(0.0, description="[Pa] outside (0: vacuum)")
+    r_LB_B: Vec3 = Field(description="[m] where it vents, from B")
+    direction_B: UnitVec3 | None = Field(None, description="unit venting direction; the "
+                                                           "leak pushes opposite")
+    isotropic: bool = Field(False, description="vents in every direction alike: no thrust")
+    start: NonNegative = Field(0.0, description="[s] the leak opens (impulsively: ERRATA "
+                                                "11 applies after t = 0)")
+
+    @model_validator(mode="after")
+    def _complete(self) -> Leak:
+        problems = []
+        if self.isotropic == (self.direction_B is not None):
+            problems.append((("direction_B",), "give direction_B or isotropic = true (one "
+                                               "of them)"))
+        if self.model == "constant":
+            if self.rate is None:
+                problems.append((("rate",), "required for model = \"constant\""))
+            if self.direction_B is not None and self.speed is None:
+                problems.append((("speed",), "required for a directed constant leak"))
+            if self.area is not None:
+                problems.append((("area",), "only for model = \"orifice\""))
+        else:
+            if self.area is None:
+                problems.append((("area",), "required for model = \"orifice\""))
+            for key in ("rate", "speed"):
+                if getattr(self, key) is not None:
+                    problems.append(((key,), "only for model = \"constant\" (an orifice's "
+                                             "flow and speed follow from the pressure)"))
+        if self.isotropic and self.speed is not None:
+            problems.append((("speed",), "an isotropic leak has no jet"))
+        _raise_if_any(problems)
+        return self
 
 
 # ------------------------------------------------------------------------------- pendulums
@@ -817,6 +884,7 @@ class Scenario(StrictModel):
     thruster: list[Thruster] = Field(default_factory=list)
     burn: list[Burn] = Field(default_factory=list)
     valve: list[Valve] = Field(default_factory=list)
+    leak: list[Leak] = Field(default_factory=list)
     pendulum: list[Pendulum] = Field(default_factory=list)
     control: Control | None = None
     montecarlo: MonteCarlo | None = None
@@ -824,7 +892,7 @@ class Scenario(StrictModel):
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         checks = (_unique_names, _feeds_name_tanks, _burns_fit, _valves_fit, _pendulum_tanks,
-                  _pendulum_shares, _performance_fits_feed,
+                  _pendulum_shares, _performance_fits_feed, _leaks_fit,
                   _control_thrusters, _orbit_fits_environment, _velocity_needs_orbit,
                   _dispersions_resolve, _rotation_fits)
         _raise_if_any([problem for check in checks for problem in check(self)])
@@ -853,6 +921,29 @@ def _feeds_name_tanks(s: Scenario) -> list[tuple[Loc, str]]:
     return problems
 
 
+def _leaks_fit(s: Scenario) -> list[tuple[Loc, str]]:
+    """A leak names a tank; its name is unique among thrusters and leaks (it is stored as
+    a nozzle, thruster/<name>/...); an orifice needs the tank's pressure and density."""
+    tanks = {t.name: t for t in s.tank}
+    taken = {t.name for t in s.thruster}
+    problems = []
+    for index, leak in enumerate(s.leak):
+        if leak.name in taken:
+            problems.append((("leak", index, "name"), f"{leak.name!r} is taken: leaks and "
+                             "thrusters share the names of thruster/<name>/"))
+        taken.add(leak.name)
+        tank = tanks.get(leak.tank)
+        if tank is None:
+            problems.append((("leak", index, "tank"), _unknown("tank", leak.tank, set(tanks))))
+            continue
+        if leak.model == "orifice":
+            if tank.pressure_range()[1] <= 0.0 or tank.propellant_density() is None:
+                problems.append((("leak", index, "model"), f"an orifice needs tank "
+                                 f"{leak.tank!r}'s pressure and propellant density: give "
+                                 "[tank.pressurisation] a pressure (and a density)"))
+    return problems
+
+
 PERFORMANCE_SAMPLES = 201  # feed pressures at which a performance is checked positive
 
 
@@ -870,7 +961,7 @@ def _performance_fits_feed(s: Scenario) -> list[tuple[Loc, str]]:
         where = ("thruster", index, "performance")
         names = set(th.feed) | {n for v in s.valve if v.thruster == th.name for n in v.feed}
         feeding = [tanks[n] for n in sorted(names) if n in tanks]
-        silent = [t.name for t in feeding if math.isnan(t.pressure_range()[1])]
+        silent = [t.name for t in feeding if t.pressure_range()[1] <= 0.0]
         if silent:
             problems.append((where, "depends on the feed pressure, but tank(s) "
                              f"{', '.join(map(repr, silent))} state none: give "

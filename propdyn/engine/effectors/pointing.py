@@ -62,11 +62,12 @@ def solve_slaved(system, omegadot_in, aux):
 @njit(cache=True)
 def record(thr, fl, m_sc, mdot_sc, r_CN_N, aux):
     """What slaved_dynamics needs for the jerk: m, mdot, the total thrust F_B and its body
-    rate (eq. 27: F_j = -c_j mu_j e_j, so Fdot_j = -c_j mudot_j e_j), r_CN_N."""
+    rate (eq. 27: F_j = -c_j mu_j e_j, so Fdot_j = -(c_j mudot_j + cdot_j mu_j) e_j; cdot
+    is 0 unless the thruster is pressure-fed), r_CN_N."""
     aux[A_M], aux[A_MDOT] = m_sc, mdot_sc
     for j in range(thr.n):
         if fl.mu[j] != 0.0 or fl.mudot[j] != 0.0:
-            s_Fdot = -thr.exhaust_speed[j] * fl.mudot[j]
+            s_Fdot = -(fl.c[j] * fl.mudot[j] + fl.cdot[j] * fl.mu[j])
             for a in range(3):
                 aux[A_F + a] += fl.F[j, a]
                 aux[A_FDOT + a] += s_Fdot * thr.exhaust_B[j, a]

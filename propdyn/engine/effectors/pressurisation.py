@@ -28,12 +28,14 @@ from numba import njit
 from propdyn.engine import pressure_formulas as pf
 from propdyn.engine.formulas import G0
 from propdyn.engine.pressure_formulas import (  # noqa: F401 - the codes are stated there once
-    BLOWDOWN, CELSIUS_ZERO, PERF_CONSTANT, PERF_POLYNOMIAL, PERF_TABLE, REGULATED, REGULATED_THEN_BLOWDOWN,
+    BLOWDOWN, CELSIUS_ZERO, PERF_CONSTANT, PERF_ORIFICE, PERF_POLYNOMIAL, PERF_TABLE,
+    REGULATED, REGULATED_THEN_BLOWDOWN,
 )
 from propdyn.engine.schedule import first_empty_time
 
 gas_state = njit(cache=True)(pf.gas_state)
 table_performance = njit(cache=True)(pf.table_performance)
+orifice_flow = njit(cache=True)(pf.orifice_flow)
 gmat_polynomial = njit(cache=True)(pf.gmat_polynomial)
 
 
@@ -71,7 +73,14 @@ def fill_gas(x, tk, at, td):
 @njit(cache=True)
 def full_throttle(thr, j, p, T):
     """(Q, dQ/dp, dQ/dT, c, dc/dp, dc/dT): full-throttle outflow Q = F / (Isp g0) (eq. 27)
-    and exhaust speed c = Isp g0 of thruster j at feed pressure p [Pa] and temperature T [K]."""
+    and exhaust speed c = Isp g0 of thruster j at feed pressure p [Pa] and temperature T [K].
+    A leak through an orifice (PERF_ORIFICE): Q and its jet speed from the tank pressure
+    (pressure_formulas.orifice_flow; an isotropic leak has no jet, c = 0)."""
+    if thr.perf_model[j] == PERF_ORIFICE:
+        o = thr.orifice[j]
+        Q, Qp, v, vp = orifice_flow(o[0], o[1], o[2], p)
+        jet = 1.0 if thr.exhaust_speed[j] > 0.0 else 0.0  # exhaust_speed 1: directed
+        return Q, Qp, 0.0, jet * v, jet * vp, 0.0
     F, dF, dFT, I, dI, dIT = thrust_and_isp(
         thr.perf_model[j], thr.max_flow[j] * thr.exhaust_speed[j], thr.exhaust_speed[j] / G0,
         thr.table[j, 0], thr.table[j, 1], thr.table[j, 2], thr.table_n[j], thr.extrapolate[j],

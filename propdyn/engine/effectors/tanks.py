@@ -6,7 +6,9 @@ of its mass is the tank model's (tank_models.py); time derivatives follow by the
 r' = r_m mdot, r'' = r_mm mdot^2 + r_m mddot, I' = I_m mdot. Mass rates (eqs. 58, 60, with
 [A] constant over the segment): mdot_i = -sum_j A_ij nu_j, negative while feeding. A
 pendulum that drains with a tank carries its share of that tank's propellant; the rest is
-the tank's rigid part.
+the tank's rigid part. A tank's gas (issue 16, effectors/pressurisation.py) is algebraic
+in its mass: pressure, ullage and temperature are outputs, and the feed pressure of the
+pressure-dependent thrusters.
 """
 
 from __future__ import annotations
@@ -26,6 +28,11 @@ OUTPUTS = (
     Field("mass", (), "kg", "propellant mass"),
     Field("mass_rate", (), "kg/s", "rate of change of propellant mass (negative while feeding)"),
     Field("r_TcB_B", (3,), "m", "fuel centre of mass from B, body frame"),
+    Field("pressure", (), "Pa", "tank (feed) pressure (0: not modelled)"),
+    Field("ullage_volume", (), "m^3", "gas volume, tank volume - mass / density (0: "
+                                      "regulated, not modelled)"),
+    Field("gas_temperature", (), "K", "temperature of the tank's gas"),
+    Field("bottle_pressure", (), "Pa", "pressurant bottle pressure (0: no bottle)"),
 )
 KIND = Kind("tank", state=STATE, outputs=OUTPUTS)
 O = field_offsets("TankOutputs", OUTPUTS)
@@ -38,6 +45,9 @@ class TankParams(NamedTuple):
     r_TB_B: np.ndarray  # (n, 3) tank centre
     dcm_TB: np.ndarray  # (n, 3, 3) [TB]: v_T = [TB] v_B
     rigid_share: np.ndarray  # (n,) share of the propellant not carried by pendulums
+    gas_model: np.ndarray  # (n,) int64 pressure_formulas.PRESSURISATION_MODELS code
+    gas: np.ndarray  # (n, k) columns pressure_formulas.GAS_PARAMETERS
+    lockup_mass: np.ndarray  # (n,) [kg] regulator lock-up (<= 0: none)
 
 
 class TankData(NamedTuple):
@@ -51,12 +61,19 @@ class TankData(NamedTuple):
     Ip_Fc: np.ndarray  # (n, 3, 3) its body rate
     r_work: np.ndarray  # (3, 3) the tank model's r, dr/dm, d2r/dm2 (tank frame)
     I_work: np.ndarray  # (3, 3, 3) its I, dI/dm, d2I/dm2
+    p: np.ndarray  # (n,) gas pressure [Pa] (pressurisation.fill_gas)
+    dp_dm: np.ndarray  # (n,) [Pa/kg]
+    T: np.ndarray  # (n,) gas temperature [K]
+    dT_dm: np.ndarray  # (n,) [K/kg]
+    V_g: np.ndarray  # (n,) ullage [m^3]
+    p_b: np.ndarray  # (n,) bottle pressure [Pa]
+    T_b: np.ndarray  # (n,) bottle gas temperature [K]
 
 
 def new_data(n: int) -> TankData:
     return TankData(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)),
                     np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3)),
-                    np.zeros((3, 3)), np.zeros((3, 3, 3)))
+                    np.zeros((3, 3)), np.zeros((3, 3, 3)), *(np.zeros(n) for _ in range(7)))
 
 
 @njit(cache=True)
@@ -157,3 +174,7 @@ def outputs(x, tk, at, td, out):
         out[o + O.mass] = max(x[at.i_tank + i], 0.0)
         out[o + O.mass_rate] = td.mdot[i]
         out[o + O.r_TcB_B:o + O.r_TcB_B + 3] = td.r[i]
+        out[o + O.pressure] = td.p[i]
+        out[o + O.ullage_volume] = td.V_g[i]
+        out[o + O.gas_temperature] = td.T[i]
+        out[o + O.bottle_pressure] = td.p_b[i]

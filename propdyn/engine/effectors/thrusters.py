@@ -2,7 +2,10 @@
 exhaust bookkeeping that closes the system (eqs. 22-27, 52-54; ERRATA 1, 3).
 
 Mass-flow convention (ERRATA 1): `mu_j >= 0` is the outflow of nozzle j, tank i loses
-`mu_ij = A_ij mu_j` (eq. 58). Thrust `F_j = -Isp_j g0 mu_j e_j`: opposite the exhaust.
+`mu_ij = A_ij mu_j` (eq. 58). Thrust `F_j = -c_j mu_j e_j`, c_j = Isp_j g0: opposite the
+exhaust. A pressure-dependent thruster (issue 16, effectors/pressurisation.py) takes its
+full-throttle flow Q_j and c_j from its feed pressure at every evaluation; its flow then
+depends on the state (the tank masses), and its rate follows by the chain rule.
 
 State: the exhaust's linear momentum P_exh_N and angular momentum about N H_exh_N (shared),
 then per thruster (stored field by field) the mass it expelled and int T/m dt: quadratures
@@ -17,6 +20,8 @@ import numpy as np
 from numba import njit
 
 from propdyn.engine.effectors.hub import X as HUB
+from propdyn.engine.effectors.pressurisation import PERF_CONSTANT, feed, full_throttle
+from propdyn.engine.formulas import G0
 from propdyn.engine.layout import Field, Kind, field_offsets
 from propdyn.engine.vec import add3, tcross, tmtv, tmv
 
@@ -33,6 +38,9 @@ OUTPUTS = (
     Field("mass_rate", (), "kg/s", "rate of change of spacecraft mass through this nozzle (<= 0)"),
     Field("propellant_used", (), "kg", "mass expelled by this nozzle since t = 0"),
     Field("delta_v", (), "m/s", "integral of thrust / spacecraft mass since t = 0"),
+    Field("isp", (), "s", "specific impulse at the present feed (the rated isp when constant)"),
+    Field("feed_pressure", (), "Pa", "share-weighted feed pressure of the live tanks (0: "
+                                     "not modelled, or no live tank)"),
 )
 KIND = Kind("thruster", state=STATE, shared_state=SHARED_STATE, outputs=OUTPUTS,
             field_major=True)
@@ -48,6 +56,15 @@ class ThrusterParams(NamedTuple):
     max_flow: np.ndarray  # (n,) full-throttle outflow T / (Isp g0) [kg/s]
     exhaust_speed: np.ndarray  # (n,) Isp g0 [m/s]
     disc_J_B: np.ndarray  # (n, 3, 3) nozzle-disc second moment per unit mass (eq. 54)
+    # performance against feed pressure (issue 16; pressure_formulas.PERFORMANCE_MODELS)
+    perf_model: np.ndarray  # (n,) int64 PERF_CONSTANT, PERF_TABLE, PERF_POLYNOMIAL
+    table: np.ndarray  # (n, 3, k) rows: pressure [Pa], thrust [N], isp [s] (padded)
+    table_n: np.ndarray  # (n,) int64 rows used
+    extrapolate: np.ndarray  # (n,) bool
+    poly: np.ndarray  # (n, 2, 16) GMAT's C1..C16, K1..K16
+    t_ref: np.ndarray  # (n,) [Celsius] GMAT's reference temperature
+    orifice: np.ndarray  # (n, 3) leaks through an orifice: Cd A [m^2], density, ambient [Pa]
+    pressure_fed: bool  # any thruster's flow depends on its feed pressure
 
 
 class Flows(NamedTuple):
@@ -56,18 +73,26 @@ class Flows(NamedTuple):
     mu: np.ndarray  # (n,) outflow
     mudot: np.ndarray
     F: np.ndarray  # (n, 3) thrust, body frame (filled by coupled_terms)
+    c: np.ndarray  # (n,) exhaust speed Isp g0 at the present feed
+    cdot: np.ndarray  # (n,) its rate
+    dQ: np.ndarray  # (n, 2) d(full-throttle flow)/d(p, T)
+    dc: np.ndarray  # (n, 2) d(exhaust speed)/d(p, T)
+    mdot_tank: np.ndarray  # (n_tank,) scratch: tank rates for the chain rule
 
 
-def new_data(n: int) -> Flows:
-    return Flows(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3)))
+def new_data(n: int, n_tank: int = 0) -> Flows:
+    return Flows(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3)),
+                 np.zeros(n), np.zeros(n), np.zeros((n, 2)), np.zeros((n, 2)),
+                 np.zeros(n_tank))
 
 
 @njit(cache=True, inline="always")
-def state(t, thr, t0, thr_a, thr_b, A, fl):
+def state(t, thr, t0, thr_a, thr_b, A, fl, td):
     """Per nozzle: `nu`, the flow each unit share of [A] delivers, and the outflow
     `mu = nu * feed`, feed = sum of the live shares: a nozzle loses the feed of an empty
     tank (its row of [A] is zeroed), the other tanks keep supplying their share. The
-    segment's throttles are thr_a + thr_b (t - t0)."""
+    segment's throttles are thr_a + thr_b (t - t0). A pressure-fed thruster's full flow
+    and exhaust speed come from its feed (td: the tanks' gas, already filled)."""
     for j in range(thr.n):
         feed = 0.0
         for i in range(A.shape[0]):
@@ -78,9 +103,58 @@ def state(t, thr, t0, thr_a, thr_b, A, fl):
         level = max(thr_a[j] + thr_b[j] * (t - t0), 0.0)
         fl.nu[j] = level * thr.max_flow[j]
         fl.nudot[j] = thr_b[j] * thr.max_flow[j]
+        fl.c[j] = thr.exhaust_speed[j]
+        fl.cdot[j] = 0.0
         fl.mu[j] = fl.nu[j] * feed
         fl.mudot[j] = fl.nudot[j] * feed
         fl.F[j, 0], fl.F[j, 1], fl.F[j, 2] = 0.0, 0.0, 0.0
+    if thr.pressure_fed:
+        pressure_fed_flows(t, thr, t0, thr_a, thr_b, A, fl, td)
+
+
+@njit(cache=True)
+def pressure_fed_flows(t, thr, t0, thr_a, thr_b, A, fl, td):
+    """Flows of the pressure-dependent thrusters at the feed (pressurisation.feed), then
+    their rates by the chain rule: with Q_j(p_j, T_j) the full-throttle flow,
+        nu_j = u_j Q_j,  mdot_i = -sum_j A_ij nu_j                          (eqs. 58, 60)
+        dp_j/dt = sum_i A_ij (dp_i/dm_i) mdot_i / sum_i A_ij   (likewise T_j)
+        nudot_j = u_j' Q_j + u_j (Q_p dp_j/dt + Q_T dT_j/dt),  cdot_j = c_p p_j' + c_T T_j'
+    (u_j = thr_a + thr_b (t - t0) the throttle). nudot carries the state dependence into
+    every term that uses the flow's rate: the tanks' r'' (eq. 60), the nozzle terms of
+    eq. 26 and the flow lines' h'."""
+    n_tank = A.shape[0]
+    for j in range(thr.n):
+        s, p, T = feed(A, j, td.p, td.T)
+        if thr.perf_model[j] == PERF_CONSTANT or s == 0.0:
+            continue
+        Q, Qp, QT, c, cp, cT = full_throttle(thr, j, p, T)
+        level = max(thr_a[j] + thr_b[j] * (t - t0), 0.0)
+        fl.nu[j] = level * Q
+        fl.nudot[j] = thr_b[j] * Q
+        fl.c[j] = c
+        fl.dQ[j, 0], fl.dQ[j, 1], fl.dc[j, 0], fl.dc[j, 1] = Qp, QT, cp, cT
+    mdot = fl.mdot_tank
+    for i in range(n_tank):
+        mdot[i] = 0.0
+        for j in range(thr.n):
+            mdot[i] -= A[i, j] * fl.nu[j]
+    for j in range(thr.n):
+        if thr.perf_model[j] == PERF_CONSTANT:
+            continue
+        s, pdot, Tdot = 0.0, 0.0, 0.0
+        for i in range(n_tank):
+            if A[i, j] != 0.0:
+                s += A[i, j]
+                pdot += A[i, j] * td.dp_dm[i] * mdot[i]
+                Tdot += A[i, j] * td.dT_dm[i] * mdot[i]
+        if s == 0.0:
+            continue
+        pdot, Tdot = pdot / s, Tdot / s
+        level = max(thr_a[j] + thr_b[j] * (t - t0), 0.0)
+        fl.nudot[j] += level * (fl.dQ[j, 0] * pdot + fl.dQ[j, 1] * Tdot)
+        fl.cdot[j] = fl.dc[j, 0] * pdot + fl.dc[j, 1] * Tdot
+        fl.mu[j] = fl.nu[j] * s
+        fl.mudot[j] = fl.nudot[j] * s
 
 
 @njit(cache=True)
@@ -94,7 +168,7 @@ def coupled_terms(thr, fl, body, system):
         if fl.mu[j] == 0.0 and fl.mudot[j] == 0.0:
             continue
         n0, n1, n2 = thr.r_NB_B[j, 0], thr.r_NB_B[j, 1], thr.r_NB_B[j, 2]
-        s_F = -thr.exhaust_speed[j] * fl.mu[j]  # eq. 27, ERRATA 1: opposite the exhaust
+        s_F = -fl.c[j] * fl.mu[j]  # eq. 27, ERRATA 1: opposite the exhaust
         e = thr.exhaust_B[j]
         F0, F1, F2 = s_F * e[0], s_F * e[1], s_F * e[2]
         fl.F[j, 0], fl.F[j, 1], fl.F[j, 2] = F0, F1, F2
@@ -128,7 +202,7 @@ def derivatives(x, thr, at, fl, body, m_sc, xdot):
         if mu == 0.0:
             continue
         rN = thr.r_NB_B[j]
-        ce = thr.exhaust_speed[j]
+        ce = fl.c[j]
         e = thr.exhaust_B[j]
         x0, x1, x2 = tcross(w0, w1, w2, rN[0], rN[1], rN[2])
         v0, v1, v2 = tmtv(BN, x0 + ce * e[0], x1 + ce * e[1], x2 + ce * e[2])
@@ -164,10 +238,13 @@ def exhaust_momenta(x, at):
 
 
 @njit(cache=True)
-def outputs(x, thr, at, fl, out):
+def outputs(x, thr, at, fl, A, td, out):
     for j in range(thr.n):
         o = at.o_thr + j * O.size
         out[o + O.thrust] = np.sqrt(fl.F[j] @ fl.F[j])
         out[o + O.mass_rate] = -fl.mu[j]
         out[o + O.propellant_used] = x[at.i_thr + S.propellant_used * thr.n + j]
         out[o + O.delta_v] = x[at.i_thr + S.delta_v * thr.n + j]
+        out[o + O.isp] = fl.c[j] / G0
+        s, p, _ = feed(A, j, td.p, td.T)
+        out[o + O.feed_pressure] = p if s != 0.0 else 0.0

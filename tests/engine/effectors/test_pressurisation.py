@@ -4,14 +4,14 @@ feed pressure, and the tank-event finder, each against something independent of 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
-
 import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
 from propdyn.engine import pressure_formulas as pf
 from propdyn.engine.effectors import pressurisation as pr
+from propdyn.engine.effectors.tanks import TankParams
+from propdyn.engine.effectors.thrusters import ThrusterParams
 from propdyn.engine.formulas import G0
 
 # GMAT's default ChemicalTank: 1500 kPa, 0.75 m^3, 1260 kg/m^3, 756 kg (GMAT user guide)
@@ -148,27 +148,9 @@ def test_gmat_polynomial_value_and_derivatives():
     assert pr.gmat_polynomial(default, 1234.0, -5.0, 20.0) == (10.0, 0.0, 0.0)
 
 
-class Thr(NamedTuple):  # the fields of ThrusterParams the pressure-fed functions read
-    n: int
-    max_flow: np.ndarray
-    exhaust_speed: np.ndarray
-    perf_model: np.ndarray
-    table: np.ndarray
-    table_n: np.ndarray
-    extrapolate: np.ndarray
-    poly: np.ndarray
-    t_ref: np.ndarray
-    pressure_fed: bool
-
-
-class Tk(NamedTuple):
-    n: int
-    gas_model: np.ndarray
-    gas: np.ndarray
-    lockup_mass: np.ndarray
-
-
 def thruster(model, thrust=1.0, isp=220.0, table=None, poly=None):
+    """One thruster's ThrusterParams (the real type: a kernel's cache must never hold a
+    test's types, or production runs could not load it)."""
     tab = np.zeros((1, 3, 4))
     n_pts = 0
     if table is not None:
@@ -177,9 +159,13 @@ def thruster(model, thrust=1.0, isp=220.0, table=None, poly=None):
     pol = np.zeros((1, 2, 16))
     if poly is not None:
         pol[0] = poly
-    return Thr(1, np.array([thrust / (isp * G0)]), np.array([isp * G0]),
-               np.array([model]), tab, np.array([n_pts]), np.array([False]), pol,
-               np.array([20.0]), model != pf.PERF_CONSTANT)
+    return ThrusterParams(
+        n=1, r_NB_B=np.zeros((1, 3)), exhaust_B=np.array([[0.0, 0.0, -1.0]]),
+        max_flow=np.array([thrust / (isp * G0)]), exhaust_speed=np.array([isp * G0]),
+        disc_J_B=np.zeros((1, 3, 3)), perf_model=np.array([model], dtype=np.int64),
+        table=tab, table_n=np.array([n_pts], dtype=np.int64),
+        extrapolate=np.array([False]), poly=pol, t_ref=np.array([20.0]),
+        orifice=np.zeros((1, 3)), pressure_fed=model != pf.PERF_CONSTANT)
 
 
 def test_full_throttle_flow_is_thrust_over_isp_g0_with_its_derivatives():
@@ -203,7 +189,10 @@ def test_full_throttle_flow_is_thrust_over_isp_g0_with_its_derivatives():
 
 def _one_tank(model, row):
     m_lock = pf.lockup_mass(row) if model == pf.REGULATED_THEN_BLOWDOWN else -1.0
-    return Tk(1, np.array([model]), row.reshape(1, -1), np.array([m_lock]))
+    return TankParams(n=1, model=np.zeros(1, dtype=np.int64), geometry=np.zeros((1, 3)),
+                      r_TB_B=np.zeros((1, 3)), dcm_TB=np.eye(3).reshape(1, 3, 3),
+                      rigid_share=np.ones(1), gas_model=np.array([model], dtype=np.int64),
+                      gas=row.reshape(1, -1), lockup_mass=np.array([m_lock]))
 
 
 def test_blowdown_empty_instant_in_closed_form():

@@ -1,0 +1,85 @@
+"""Leaks (issue 16): constant rate or orifice, venting in a direction or isotropically, with
+the momentum of what leaves booked exactly (spacecraft + exhaust is a closed system)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from propdyn.engine import pressure_formulas as pf
+from tests.engine.builders import CLOSED_PAIRS, build, closed_system_drift, free_space, run
+
+V, RHO, M0, P0 = 0.040, 1000.0, 30.0, 2.4e6
+RADIUS = (3 * V / (4 * math.pi)) ** (1 / 3)
+
+
+def leaking_craft(leak: dict, duration: float = 200.0) -> dict:
+    doc = free_space(duration, output_interval=2.0, atol=1e-14)
+    doc["hub"]["mass"] = 100.0
+    doc["initial"]["attitude"]["omega_BN_B"] = [0.02, -0.01, 0.05]
+    doc["tank"] = [{"name": "main", "model": "emptying", "mass": M0, "r_TB_B": [0.1, 0.05, 0.2],
+                    "radius": RADIUS, "density": RHO,
+                    "pressurisation": {"model": "blowdown", "pressure": P0}}]
+    doc["leak"] = [{"name": "crack", "tank": "main", "r_LB_B": [0.3, -0.2, 0.25], **leak}]
+    return doc
+
+
+def test_constant_directed_leak_pushes_and_keeps_the_books():
+    r = run(leaking_craft({"model": "constant", "rate": 0.01, "speed": 40.0,
+                           "direction_B": [0.0, 0.6, 0.8]}))
+    np.testing.assert_allclose(r["tank/main/mass"], M0 - 0.01 * r.time, rtol=1e-13)
+    np.testing.assert_allclose(r["thruster/crack/thrust"], 0.4, rtol=1e-13)  # rate x speed
+    for inside, exhaust in CLOSED_PAIRS:
+        drift, _ = closed_system_drift(r, inside, exhaust)
+        assert drift < 1e-9, (inside, drift)
+    assert np.linalg.norm(r["hub/v_CN_N"][-1]) > 1e-3  # it pushed
+
+
+def test_orifice_leak_follows_the_blowdown_pressure():
+    cd, area = 0.61, 2e-6
+    r = run(leaking_craft({"model": "orifice", "area": area, "discharge_coefficient": cd,
+                           "direction_B": [1.0, 0.0, 0.0]}))
+    p, rate = r["tank/main/pressure"], -r["thruster/crack/mass_rate"]
+    np.testing.assert_allclose(rate, cd * area * np.sqrt(2 * RHO * p), rtol=1e-13)
+    np.testing.assert_allclose(r["thruster/crack/thrust"], rate * np.sqrt(2 * p / RHO),
+                               rtol=1e-12)
+    # dm/dt = -Cd A sqrt(2 rho p0 Vg0 / (V - m/rho)): against an independent quadrature
+    from scipy.integrate import solve_ivp
+    row = build(leaking_craft({"model": "orifice", "area": area,
+                               "direction_B": [1.0, 0.0, 0.0]})).tank[0].gas_parameters()
+    sol = solve_ivp(lambda t, m: [-cd * area * math.sqrt(
+        2 * RHO * pf.gas_state(pf.BLOWDOWN, row, m[0])[0])], (0.0, r.time[-1]), [M0],
+        t_eval=r.time, rtol=1e-13, atol=1e-13, method="DOP853")
+    np.testing.assert_allclose(r["tank/main/mass"], sol.y[0], rtol=0, atol=1e-9 * M0)
+    for inside, exhaust in CLOSED_PAIRS:
+        drift, _ = closed_system_drift(r, inside, exhaust)
+        assert drift < 1e-9, (inside, drift)
+
+
+def test_isotropic_leak_is_mass_loss_only():
+    r = run(leaking_craft({"model": "orifice", "area": 2e-6, "isotropic": True}))
+    assert np.all(r["thruster/crack/thrust"] == 0.0)
+    assert r["tank/main/mass"][-1] < M0 - 0.5
+    # no jet: what leaves carries only its own momentum (the local velocity of the vent)
+    for inside, exhaust in CLOSED_PAIRS:
+        drift, _ = closed_system_drift(r, inside, exhaust)
+        assert drift < 1e-9, (inside, drift)
+
+
+@pytest.mark.parametrize("leak, path, words", [
+    ({"model": "constant", "rate": 0.01}, "leak[0].direction_B", "one of them"),
+    ({"model": "constant", "isotropic": True}, "leak[0].rate", "required"),
+    ({"model": "orifice", "isotropic": True, "rate": 1.0, "area": 1e-6}, "leak[0].rate",
+     "only for"),
+    ({"model": "constant", "rate": 0.01, "direction_B": [1, 0, 0]}, "leak[0].speed",
+     "required"),
+])
+def test_leak_keys_are_checked(leak, path, words):
+    from propdyn.scenarios.errors import ScenarioError
+    from propdyn.scenarios.load import scenario_from_data
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_data(leaking_craft(leak))
+    found = {p.path: p.reason for p in info.value.problems}
+    assert path in found and words in found[path], found
