@@ -983,6 +983,12 @@ def closed_system_error(inside: np.ndarray, carried: np.ndarray) -> tuple[np.nda
     return change / scale, "|X − X₀| / max|X_sc|"
 
 
+def pressure(runs) -> Figure | None:
+    """Pressure-fed propulsion (reports/pressure.py, which builds on Page)."""
+    from propdyn.reports.pressure import pressure_fed
+    return pressure_fed(runs)
+
+
 FIGURES: dict[str, Callable[..., Figure | None]] = {
     "attitude": attitude,
     "rates": rates,
@@ -993,6 +999,7 @@ FIGURES: dict[str, Callable[..., Figure | None]] = {
     "mass": mass,
     "mass_properties": mass_properties,
     "thrust": thrust,
+    "pressure": pressure,
     "slosh": slosh,
     "control": control,
     "conservation": conservation,

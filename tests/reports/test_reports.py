@@ -107,7 +107,8 @@ def pdf_pages(path) -> int:
 
 ALL_FIGURES = list(figures.FIGURES)
 IN_ORBIT = ("orbit", "elements")  # the synthetic scenario is in free space: "trajectory" instead
-NOT_SHOWN = IN_ORBIT + ("spin",)  # nor a spin figure: the synthetic craft is controlled
+NOT_SHOWN = IN_ORBIT + ("spin", "pressure")  # nor a spin figure: the synthetic craft is
+#   controlled; nor the pressure-fed one: its thrusters have a constant performance
 
 
 def test_every_figure_for_a_full_run(tmp_path):
