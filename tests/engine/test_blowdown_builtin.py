@@ -39,5 +39,5 @@ def test_tank_runs_dry_in_the_last_burn_and_thrust_falls_burn_by_burn(result):
     dv = [s[f"burn_{i}_delta_v"] for i in range(10)]
     assert all(a > b for a, b in zip(dv[:9], dv[1:9]))  # each full burn gains less
     F = result["thruster/main/thrust"]
-    assert F.max() == pytest.approx(4.0, rel=1e-3)
+    assert F.max() == pytest.approx(4.0, rel=2e-3)  # (sampled 10 s apart as p falls)
     assert F[F > 0.1].min() == pytest.approx(1.3, rel=0.02)  # (a ramp sample aside)
