@@ -399,6 +399,8 @@ class HDF5Sink:
                   for name in self._layout}
         self._buffer.clear()
         self._buffered = 0
+        if not len(time):  # e.g. a run whose first sample was non-finite: nothing to write
+            return
         row_bytes = time.itemsize + sum(v[:1].nbytes for v in values.values())
         overhead = METADATA_BYTES_PER_DATASET * (len(self._layout) + 1) + CLOSING_RESERVE_BYTES
         room, limit = self._room()

@@ -338,3 +338,19 @@ def test_a_stop_request_says_when_and_keeps_no_traceback(tmp_path):
         early.fail(f"RunStopped: {stop}", STATS, {})
     assert read_result(tmp_path / "early.h5", allow_failed=True).message == \
         "terminated by SIGTERM before the first sample"
+
+
+def test_a_non_finite_first_sample_leaves_a_failed_result_without_samples(tmp_path):
+    """The first sample of the run is already non-finite: nothing is written, the file is
+    closed failed naming the dataset (the writer used to fail on the empty block)."""
+    from propdyn.results.hdf5 import NonFiniteSample
+
+    sink = HDF5Sink(tmp_path / "nf0.h5", 'name = "x"\n', "0" * 64)
+    sink.refuse_non_finite = True
+    sink.begin({"hub/mass": SeriesSpec((), "kg")})
+    with pytest.raises(NonFiniteSample):
+        sink.append(np.arange(3.0), {"hub/mass": np.array([np.nan, 1.0, 1.0])})
+    sink.fail("the run failed", RunStats(), {})
+    stored = read_result(tmp_path / "nf0.h5", allow_failed=True)
+    assert stored.status == "failed" and "/hub/mass at t = 0" in stored.message
+    assert stored.time.size == 0
