@@ -29,14 +29,16 @@ from numba import njit
 
 from propdyn.engine.effectors.hub import O, X
 from propdyn.engine.gnc.compiled_tick import (
-    N_SPELLS, N_TICKS, SPELL_CAPACITY, ideal_torque, needs_acceleration, segment_throttles, tick,
+    N_SPELLS, N_TICKS, SPELL_CAPACITY, TICK_UNDEFINED, ideal_torque, needs_acceleration,
+    segment_throttles, tick,
 )
 from propdyn.engine.model import Segment
 from propdyn.engine.schedule import first_empty_time
 from propdyn.engine.stepping.dop853 import dop853_segment
 from propdyn.engine.stepping.rk4 import rk4_segment
 from propdyn.engine.stepping.segment import (
-    BUFFER_FULL, PAUSED, REACHED_END, SURFACE_IMPACT, outputs, rhs, sample_row,
+    BUFFER_FULL, PAUSED, REACHED_END, SURFACE_IMPACT, VELOCITY_VANISHED, outputs, rhs,
+    sample_row,
 )
 from propdyn.engine.stepping.switches import PENDULUM_SWITCH_LIMIT
 
@@ -150,9 +152,11 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
                 before = segment_between(t, t_next, base, law, busy, fsw)
                 a_N = rhs(t, x, m, before)[X.v_BN_N:X.v_BN_N + 3]
                 counters[0] += 1
-            tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
-                 x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law, pointings,
-                 busy, fsw)
+            if tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
+                    x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law,
+                    pointings, busy, fsw) == TICK_UNDEFINED:
+                status = VELOCITY_VANISHED  # the velocity frame vanished: the run fails at t
+                break
             # a sample at the tick instant: after the tick
             after = segment_between(t, t_next, base, law, busy, fsw)
             if n_rows > 0 and sample_times[n_rows - 1] == t:
@@ -306,9 +310,11 @@ class ClosedLoop:
                 if needs_acceleration(t, law, self.pointings):
                     before = segment_between(t, t_next, base, law, self.busy, fsw)
                     a_N = rhs(t, x, k, before)[X.v_BN_N:X.v_BN_N + 3]
-                tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
-                     x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law,
-                     self.pointings, self.busy, fsw)
+                if tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
+                        x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law,
+                        self.pointings, self.busy, fsw) == TICK_UNDEFINED:
+                    status, tank = VELOCITY_VANISHED, -1
+                    break
                 after = segment_between(t, t_next, base, law, self.busy, fsw)
                 if held and held[-1][0] == t:  # the sample at the tick: after it
                     held.pop()

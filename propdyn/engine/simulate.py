@@ -254,6 +254,8 @@ def _integrate_closed_loop(run: _Run, writer, progress) -> None:
                     raise NotFinite(_not_finite_message(run, base, t, x))
                 if status == STEP_TOO_SMALL:
                     raise StepSizeCollapsed(f"step size collapsed at t = {t:.9g} s")
+                if status == VELOCITY_VANISHED:  # at a tick following the velocity
+                    raise PointingUndefined(_vanished_message(run, t))
                 if run.counters.steps + int(counters[1]) > MAX_STEPS:
                     raise StepSizeCollapsed(f"step budget exceeded ({MAX_STEPS} steps) at "
                                             f"t = {t:.9g} s: the run is stuck (stiff or unstable)")
@@ -396,12 +398,16 @@ def _vanished_message(run: _Run, t: float) -> str:
 
     m = run.model
     burns = [p.burn for p in run.fsw.pointings if p.along_velocity and p.start <= t <= p.stop]
+    relative = "the central body" if m.kernel.gravity.model else "N"
+    where = (f"which vanishes at t = {t:.9g} s (|v_BN_N| relative to {relative} fell to "
+             f"{VELOCITY_FLOOR:g} m/s)")
+    law = m.flight_software.law if m.flight_software is not None else None
+    if not burns and law is not None and law.reference == "velocity":
+        return (f'the [control] reference "velocity" follows the velocity, {where}: the '
+                "reference frame is undefined there")
     who = ", ".join(f"burn {i} (thruster '{m.thruster_names[m.burns[i].thruster]}')"
                     for i in burns) or "a burn"
-    relative = "the central body" if m.kernel.gravity.model else "N"
-    return (f"{who} points along the velocity, which vanishes at t = {t:.9g} s (|v_BN_N| "
-            f"relative to {relative} fell to {VELOCITY_FLOOR:g} m/s): the burn's attitude is "
-            "undefined there")
+    return f"{who} points along the velocity, {where}: the burn's attitude is undefined there"
 
 
 def _not_finite_message(run: _Run, seg: Segment, t: float, x: np.ndarray) -> str:

@@ -53,10 +53,14 @@ from propdyn.engine.gnc.compiled_attitude import (
     REF_NADIR, REF_VELOCITY, REFERENCE_CODES, law_reference, mrp_feedback, pointing_reference,
     tracking_errors,
 )
+from propdyn.engine.effectors.pointing import VELOCITY_FLOOR
 from propdyn.engine.gnc.compiled_mapping import SATURATE_SCALE, map_torque, plan_unit_thrusts
 
 TICK_IDLE = 0
 TICK_CONTROL = 1
+# the reference follows the velocity and |v_BN_N| <= pointing.VELOCITY_FLOOR at the tick: the
+# frame is undefined there, the tick commands nothing and the loop ends the run (failed)
+TICK_UNDEFINED = 2
 ROW_SIZE = 12  # sigma_BR, omega_BR_B, torque_B, torque_mapped_B (flight_software.CONTROL_SERIES)
 # limits a tick's command met (bit mask of a saturated spell, flight_software's wording)
 LIMIT_MAX_TORQUE = 1
@@ -209,6 +213,22 @@ def needs_acceleration(t, law, pointings):
 
 
 @njit(cache=True)
+def follows_velocity(t, law, pointings):
+    """True when the tick's reference at t is a velocity frame: the pointed burn on at t is
+    along the velocity, or no burn is pointed and the [control] reference is "velocity"."""
+    i = active_pointing(pointings, t)
+    if i >= 0:
+        return bool(pointings.along_velocity[i])
+    return law.active and law.reference == REF_VELOCITY
+
+
+@njit(cache=True)
+def velocity_undefined(t, v_N, law, pointings):
+    """The velocity frame the tick at t would follow is undefined: |v_BN_N| <= the floor."""
+    return follows_velocity(t, law, pointings) and np.sqrt(v_N @ v_N) <= VELOCITY_FLOOR
+
+
+@njit(cache=True)
 def _control(t, sigma_BN, omega_BN_B, sigma_RN, omega_RN_N, law, busy, state):
     """Steps 2-4 of the tick; returns the LIMIT_* mask of the limits the command met."""
     sigma_BR, omega_BR_B = tracking_errors(sigma_BN, omega_BN_B, sigma_RN, omega_RN_N)
@@ -268,11 +288,15 @@ def _count(t, limits, state):
 
 @njit(cache=True)
 def tick(t, r_N, v_N, a_N, sigma_BN, omega_BN_B, law, pointings, busy, state):
-    """One flight-software tick at t (see the module note): TICK_CONTROL, or TICK_IDLE
-    without a [control] law (pointed burns are then slaved, not ticked: rhs.py)."""
+    """One flight-software tick at t (see the module note): TICK_CONTROL, TICK_IDLE
+    without a [control] law (pointed burns are then slaved, not ticked: rhs.py), or
+    TICK_UNDEFINED (nothing commanded) when the reference follows a velocity that has
+    vanished (|v_BN_N| <= VELOCITY_FLOOR)."""
     if not law.active:
         return TICK_IDLE
     i = active_pointing(pointings, t)
+    if velocity_undefined(t, v_N, law, pointings):
+        return TICK_UNDEFINED
     if i >= 0:
         sigma_RN, omega_RN_N = pointing_reference(
             pointings.along_velocity[i], pointings.sigma_PN[i], pointings.RP[i], r_N, v_N, a_N)

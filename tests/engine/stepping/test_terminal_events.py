@@ -219,3 +219,90 @@ def test_the_command_line_run_of_the_ascent_fails_naming_the_burn(tmp_path):
     assert words in done.stdout + done.stderr and "Traceback" not in done.stderr
     stored = read_result(tmp_path / "ascent.h5", allow_failed=True)
     assert stored.status == "failed" and words in stored.message and len(stored.time) > 5
+
+
+def coast_up(period: float) -> tuple[dict, float]:
+    """Almost straight up from 100 km at 100 m/s, coasting, under a [control] law following
+    the velocity (ideal torque); the control period puts tick 50 at the apex found by an
+    independent radial integration (solve_ivp), where |v_BN_N| is far below the floor."""
+    doc = free_space(30.0, output_interval=1.0)
+    doc["environment"] = {"central_body": "earth"}
+    doc["initial"]["orbit"] = {"r_BN_N": [EARTH.radius + 1e5, 0.0, 0.0],
+                               "v_BN_N": [100.0, 1e-6, 0.0]}
+    doc["control"] = {"period": period, "K": 5.0, "P": 50.0, "reference": "velocity"}
+    return doc
+
+
+def radial_apex() -> float:
+    """The apex of the radial coast: r'' = -mu / r^2 from r0 = R + 100 km, r' = 100 m/s
+    (the 1e-6 m/s tangential part changes it by ~1e-15 s)."""
+    from scipy.integrate import solve_ivp
+
+    apex = lambda t, y: y[1]  # noqa: E731
+    apex.terminal, apex.direction = True, -1
+    ref = solve_ivp(lambda t, y: [y[1], -EARTH.mu / y[0] ** 2], (0.0, 30.0),
+                    [EARTH.radius + 1e5, 100.0], events=apex, rtol=1e-12, atol=1e-9)
+    return float(ref.t_events[0][0])
+
+
+@pytest.mark.parametrize("integrator", ["dop853", "rk4", "rk45"])
+def test_a_control_law_following_a_vanishing_velocity_fails_at_that_tick(integrator):
+    from propdyn.engine.effectors.pointing import VELOCITY_FLOOR
+
+    t_apex = radial_apex()
+    assert 10.0 < t_apex < 11.0
+    period = t_apex / 50.0
+    doc = coast_up(period)
+    if integrator != "dop853":
+        doc["simulation"].update(integrator=integrator, rtol=1e-10, atol=1e-10)
+    if integrator == "rk4":
+        doc["simulation"]["step"] = period / 20.0
+    result = simulate(compile_model(build(doc)))
+    assert result.status == "failed"
+    prefix = ('the [control] reference "velocity" follows the velocity, which vanishes at '
+              "t = ")
+    assert prefix in result.message, result.message
+    assert "relative to the central body" in result.message
+    t_fail = float(result.message.split(prefix)[1].split()[0])
+    # at tick 50 (to the 9 printed digits), not before: |v| was g * period = 2 m/s at 49
+    assert abs(t_fail - 50 * period) < 1e-7 and abs(t_fail - t_apex) < 1e-7
+    assert VELOCITY_FLOOR / 9.6 > 1e-5  # |v| ~ g |t_tick - t_apex| << the floor at tick 50
+    assert len(result.time) > 5 and result.time[-1] < t_fail
+    # a tick 20 ms past the apex sees |v| ~ 0.2 m/s (the velocity reversed): defined there
+    late = coast_up(t_apex / 50.0 * 1.002)
+    late["simulation"]["duration"] = 12.0
+    assert simulate(compile_model(build(late))).status == "complete"
+
+
+def test_a_burn_pointed_along_the_velocity_under_control_fails_at_the_tick_naming_it():
+    """Under [control] the burn's velocity frame is the tick's reference: a tick where
+    |v_BN_N| is at the floor ends the run naming the burn (compiled tick, unit level)."""
+    from propdyn.engine.gnc import compiled_tick as ct
+
+    doc = ascent(1e-6)
+    doc["control"] = {"period": 0.5, "K": 5.0, "P": 50.0, "reference": "inertial"}
+    model = compile_model(build(doc))
+    law, pts, busy, st = ct.from_spec(model.flight_software)
+    r, a, sigma, omega = (np.array([EARTH.radius + 1e5, 0.0, 0.0]), np.array([-9.5, 0, 0]),
+                          np.zeros(3), np.zeros(3))
+    slow, fast = np.array([5e-4, 1e-6, 0.0]), np.array([2e-3, 1e-6, 0.0])
+    assert ct.tick(1.0, r, slow, a, sigma, omega, law, pts, busy, st) == ct.TICK_UNDEFINED
+    assert st.counts[ct.N_TICKS] == 0  # nothing commanded, not counted
+    assert ct.tick(1.0, r, fast, a, sigma, omega, law, pts, busy, st) == ct.TICK_CONTROL
+    # after the burn the [control] reference (inertial) needs no velocity
+    assert ct.tick(31.0, r, slow, a, sigma, omega, law, pts, busy, st) == ct.TICK_CONTROL
+
+
+def test_the_command_line_run_of_the_controlled_coast_fails_at_the_apex(tmp_path):
+    from console import propdyn
+
+    from propdyn.results.hdf5 import read_result
+    from propdyn.scenarios.toml_writer import dump_toml
+
+    (tmp_path / "up.toml").write_text(dump_toml(coast_up(radial_apex() / 50.0)))
+    done = propdyn("run", "up.toml", "-o", "up.h5", cwd=tmp_path)
+    assert done.returncode == 1, done.stderr
+    words = 'the [control] reference "velocity" follows the velocity, which vanishes at t = '
+    assert words in done.stdout + done.stderr and "Traceback" not in done.stderr
+    stored = read_result(tmp_path / "up.h5", allow_failed=True)
+    assert stored.status == "failed" and words in stored.message and len(stored.time) > 5
