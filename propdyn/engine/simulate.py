@@ -20,7 +20,6 @@ import numpy as np
 
 from propdyn.engine.compile import CompiledModel, compile_model
 from propdyn import run_control
-from propdyn.engine.compiled_closed_loop import TANK_EMPTY
 from propdyn.engine.flight_software.runtime import FlightSoftware, HeldOutputWriter
 from propdyn.engine.manoeuvres import BurnLedger
 from propdyn.engine.model import POINT_FREE, Segment, new_workspace
@@ -229,6 +228,8 @@ def _integrate_closed_loop(run: _Run, writer, progress) -> None:
     """A run with a [control] law: between the open-loop discontinuities (burn corners, valve
     switches, tanks running dry) the compiled closed loop (compiled_closed_loop) runs every
     tick and segment; Python is entered once per output block or work budget."""
+    from propdyn.engine.compiled_closed_loop import TANK_EMPTY  # here: open-loop runs skip it
+
     model, loop = run.model, run.fsw.loop
     x = model.x0.copy()
     bps = breakpoints(model.burns, model.ramp_times, model.valves, model.duration)

@@ -106,3 +106,20 @@ def test_torque_priority_option_gives_the_torque_closest_to_the_command():
     for r in (scale, prio):
         F = np.array([r[f"thruster/acs{j}/thrust"] for j in range(1, 9)])
         assert F.max() <= 10.0 * (1 + 1e-12) and F.min() >= 0.0
+
+
+def test_an_open_loop_run_leaves_the_closed_loop_kernels_unloaded():
+    """Importing the engine and running an open-loop scenario (no [control]) imports neither
+    the compiled closed loop nor the compiled tick (issue 12: start-up of a plain run)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from propdyn.engine.simulate import compile_model, simulate; "
+            "from propdyn.scenarios.load import load_scenario; "
+            "simulate(compile_model(load_scenario('gps-slosh', "
+            "overrides=['simulation.duration=2.0']).scenario)); "
+            "print(sorted(m for m in ('propdyn.engine.compiled_closed_loop', "
+            "'propdyn.engine.gnc.compiled_tick') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]"
