@@ -20,7 +20,6 @@ import numpy as np
 
 from propdyn.engine.compile import CompiledModel, compile_model
 from propdyn import run_control
-from propdyn.engine.compiled_closed_loop import LOCK_UP, TANK_EMPTY
 from propdyn.engine.flight_software.runtime import FlightSoftware, HeldOutputWriter
 from propdyn.engine.manoeuvres import BurnLedger
 from propdyn.engine.model import POINT_FREE, Segment, new_workspace
@@ -242,6 +241,8 @@ def _integrate_closed_loop(run: _Run, writer, progress) -> None:
     """A run with a [control] law: between the open-loop discontinuities (burn corners, valve
     switches, tanks running dry) the compiled closed loop (compiled_closed_loop) runs every
     tick and segment; Python is entered once per output block or work budget."""
+    from propdyn.engine.compiled_closed_loop import LOCK_UP, TANK_EMPTY  # open-loop runs skip it
+
     model, loop = run.model, run.fsw.loop
     x = model.x0.copy()
     bps = breakpoints(model.burns, model.ramp_times, model.valves, model.duration,
@@ -268,6 +269,8 @@ def _integrate_closed_loop(run: _Run, writer, progress) -> None:
                     raise NotFinite(_not_finite_message(run, base, t, x))
                 if status == STEP_TOO_SMALL:
                     raise StepSizeCollapsed(f"step size collapsed at t = {t:.9g} s")
+                if status == VELOCITY_VANISHED:  # at a tick following the velocity
+                    raise PointingUndefined(_vanished_message(run, t))
                 if run.counters.steps + int(counters[1]) > MAX_STEPS:
                     raise StepSizeCollapsed(f"step budget exceeded ({MAX_STEPS} steps) at "
                                             f"t = {t:.9g} s: the run is stuck (stiff or unstable)")
@@ -413,12 +416,16 @@ def _vanished_message(run: _Run, t: float) -> str:
 
     m = run.model
     burns = [p.burn for p in run.fsw.pointings if p.along_velocity and p.start <= t <= p.stop]
+    relative = "the central body" if m.kernel.gravity.model else "N"
+    where = (f"which vanishes at t = {t:.9g} s (|v_BN_N| relative to {relative} fell to "
+             f"{VELOCITY_FLOOR:g} m/s)")
+    law = m.flight_software.law if m.flight_software is not None else None
+    if not burns and law is not None and law.reference == "velocity":
+        return (f'the [control] reference "velocity" follows the velocity, {where}: the '
+                "reference frame is undefined there")
     who = ", ".join(f"burn {i} (thruster '{m.thruster_names[m.burns[i].thruster]}')"
                     for i in burns) or "a burn"
-    relative = "the central body" if m.kernel.gravity.model else "N"
-    return (f"{who} points along the velocity, which vanishes at t = {t:.9g} s (|v_BN_N| "
-            f"relative to {relative} fell to {VELOCITY_FLOOR:g} m/s): the burn's attitude is "
-            "undefined there")
+    return f"{who} points along the velocity, {where}: the burn's attitude is undefined there"
 
 
 def _not_finite_message(run: _Run, seg: Segment, t: float, x: np.ndarray) -> str:
