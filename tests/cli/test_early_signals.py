@@ -31,8 +31,11 @@ print("loaded", flush=True)
 def run_script(tmp_path: Path, signum: int = 0) -> subprocess.CompletedProcess:
     script = tmp_path / "propdyn"
     script.write_text(SCRIPT.format(signum=int(signum)))
+    # SIGINT as a foreground command gets it (a job started with & or nohup, e.g. a CI
+    # runner, passes it on ignored, and propdyn rightly leaves an ignored signal ignored)
     return subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                          cwd=tmp_path, timeout=120)
+                          cwd=tmp_path, timeout=120,
+                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def test_the_handler_is_in_place_before_propdyn_imports_anything(tmp_path):
