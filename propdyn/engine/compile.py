@@ -15,6 +15,7 @@ from propdyn.engine.effectors.hub import O as HUB_OUT
 from propdyn.engine.formulas import G0, TANK_GEOMETRY, TANK_MODELS
 from propdyn.engine import pressure_formulas as pf
 from propdyn.engine.flight_software.spec import FlightSoftwareSpec, compile_flight_software
+from propdyn.engine.effectors.pressurisation import pressure_params
 from propdyn.engine.model import (
     GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, MASS_MODELS, GravityParams, HubParams, KernelModel,
     PendulumParams, Segment, StateLayout, TankParams, ThrusterParams, new_workspace,
@@ -89,16 +90,22 @@ def _tanks(tanks, pend: PendulumParams) -> TankParams:
     for i, t in enumerate(tanks):  # each model has only the geometry it reads
         given = t.model_dump(include=set(TANK_GEOMETRY))
         geometry[i] = [float(given.get(name, 0.0)) for name in TANK_GEOMETRY]
+    return TankParams(
+        n=n, model=np.array([TANK_MODELS.index(t.model) for t in tanks], dtype=np.int64),
+        geometry=geometry, r_TB_B=np.array([_vec(t.r_TB_B) for t in tanks]).reshape(n, 3),
+        dcm_TB=np.array([_mat(t.dcm_TB) for t in tanks]).reshape(n, 3, 3),
+        rigid_share=rigid_share)
+
+
+def _tank_gas(tanks) -> dict:
+    """The PressureParams fields of the tanks' gas (issue 16)."""
+    n = len(tanks)
     gas = np.array([t.gas_parameters() for t in tanks]).reshape(n, len(pf.GAS_PARAMETERS))
     gas_model = np.array([pf.PRESSURISATION_MODELS.index(t.pressurisation.model)
                           for t in tanks], dtype=np.int64)
     lockup = np.array([pf.lockup_mass(row) if code == pf.REGULATED_THEN_BLOWDOWN else -1.0
                        for code, row in zip(gas_model, gas)])
-    return TankParams(
-        n=n, model=np.array([TANK_MODELS.index(t.model) for t in tanks], dtype=np.int64),
-        geometry=geometry, r_TB_B=np.array([_vec(t.r_TB_B) for t in tanks]).reshape(n, 3),
-        dcm_TB=np.array([_mat(t.dcm_TB) for t in tanks]).reshape(n, 3, 3),
-        rigid_share=rigid_share, gas_model=gas_model, gas=gas, lockup_mass=lockup.reshape(n))
+    return dict(gas_model=gas_model, gas=gas, lockup_mass=lockup.reshape(n))
 
 
 def _leak_nozzles(leaks, tanks) -> list[SimpleNamespace]:
@@ -125,7 +132,8 @@ def _leak_nozzles(leaks, tanks) -> list[SimpleNamespace]:
     return nozzles
 
 
-def _thrusters(thrusters, leaks=()) -> tuple[ThrusterParams, np.ndarray]:
+def _thrusters(thrusters, leaks=()) -> tuple[ThrusterParams, dict, np.ndarray]:
+    """(params, the PressureParams fields of their performance, ramp times)."""
     n = len(thrusters) + len(leaks)
     nozzles = list(thrusters) + list(leaks)
     e = np.array([_vec(th.exhaust_B) / np.linalg.norm(_vec(th.exhaust_B)) for th in nozzles]
@@ -138,24 +146,23 @@ def _thrusters(thrusters, leaks=()) -> tuple[ThrusterParams, np.ndarray]:
     for key in ("table", "table_n", "extrapolate", "poly", "t_ref"):
         pad = np.zeros((len(leaks), *perf[key].shape[1:]), dtype=perf[key].dtype)
         perf[key] = np.concatenate([perf[key], pad])
-    perf["pressure_fed"] = bool(np.any(perf["perf_model"] != pf.PERF_CONSTANT))
-    orifice = np.zeros((n, 3))
+    perf["orifice"] = np.zeros((n, 3))
     for i, lk in enumerate(leaks):
-        orifice[k + i] = lk.orifice
+        perf["orifice"][k + i] = lk.orifice
     params = ThrusterParams(
         n=n, r_NB_B=np.array([_vec(th.r_NB_B) for th in nozzles]).reshape(n, 3),
         exhaust_B=e, max_flow=np.array([th.max_mass_flow for th in nozzles]),  # eq. 27
         exhaust_speed=c,
         disc_J_B=np.array([nozzle_disc_moment(e[j], th.exit_radius)
                            for j, th in enumerate(nozzles)]).reshape(n, 3, 3),
-        orifice=orifice, **perf)
+        pressure_fed=bool(np.any(perf["perf_model"] != pf.PERF_CONSTANT)))
     ramp = np.array([float(th.ramp_time) if th.model == "ramping" else 0.0 for th in thrusters]
                     + [0.0] * len(leaks))
-    return params, ramp
+    return params, perf, ramp
 
 
 def _performance(thrusters) -> dict:
-    """The ThrusterParams fields of thrust and Isp against feed pressure (issue 16)."""
+    """The PressureParams fields of thrust and Isp against feed pressure (issue 16)."""
     n = len(thrusters)
     perfs = [th.performance for th in thrusters]
     rows = max([len(p.pressure) for p in perfs if p.model == "table"], default=1)
@@ -174,8 +181,7 @@ def _performance(thrusters) -> dict:
             t_ref[j] = p.reference_temperature_C
     codes = np.array([pf.PERFORMANCE_MODELS.index(p.model) for p in perfs], dtype=np.int64)
     return dict(perf_model=codes.reshape(n), table=table, table_n=table_n,
-                extrapolate=extrapolate, poly=poly, t_ref=t_ref,
-                pressure_fed=bool(np.any(codes != pf.PERF_CONSTANT)))
+                extrapolate=extrapolate, poly=poly, t_ref=t_ref)
 
 
 def _pendulums(pendulums, tanks) -> PendulumParams:
@@ -251,7 +257,7 @@ def compile_model(scenario, source: str | None = None) -> CompiledModel:
     layout = StateLayout(tank_names, [p.name for p in pendulums], thr_names)
 
     grav = _gravity(scenario.environment)
-    thr, ramp = _thrusters(thrusters, leaks)
+    thr, perf, ramp = _thrusters(thrusters, leaks)
     A0 = np.zeros((len(tanks), len(thr_names)))
     for j, th in enumerate(list(thrusters) + leaks):
         A0[:, j] = _mixing_column(th.feed, tank_names)
@@ -262,7 +268,7 @@ def compile_model(scenario, source: str | None = None) -> CompiledModel:
     kernel = KernelModel(
         hub=HubParams(float(hub.mass), _vec(hub.r_BcB_B), _mat(hub.inertia_Bc_B)),
         gravity=grav, tanks=_tanks(tanks, pend), thrusters=thr, pendulums=pend,
-        mass_model=MASS_MODELS[sim.mass_model],
+        pressure=pressure_params(**_tank_gas(tanks), **perf), mass_model=MASS_MODELS[sim.mass_model],
         at=layout.offsets())
 
     initial = scenario.initial

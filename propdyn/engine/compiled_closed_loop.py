@@ -101,7 +101,7 @@ def time_to_first_empty(seg, x, m, empty, horizon):
     """(tau, tank, kind) of the first tank to run dry or lock up within `horizon` of
     seg.t0, else (inf, -1, -1) (effectors/pressurisation.next_tank_event)."""
     return next_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,
-                           x[m.at.i_tank:m.at.i_tank + m.tanks.n].copy(), m.tanks,
+                           x[m.at.i_tank:m.at.i_tank + m.tanks.n].copy(), m.pressure,
                            m.thrusters, empty, horizon)
 
 

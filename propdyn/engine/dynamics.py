@@ -52,14 +52,14 @@ def coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
     prescribed = seg.point_mode != POINT_FREE
     at, hb, tk, thr, pend = m.at, m.hub, m.tanks, m.thrusters, m.pendulums
     A, P_B, w = seg.A, seg.pend_P_B, seg.work
-    fl, td, pd, mp, system = w.fl, w.td, w.pd, w.mp, w.system  # filled in place
+    fl, td, pd, gd, mp, system = w.fl, w.td, w.pd, w.gas, w.mp, w.system  # filled in place
     body = Body(x[X.omega_BN_B:X.omega_BN_B + 3], mrp_to_dcm(x[X.sigma_BN:X.sigma_BN + 3]),
                 m.mass_model == MASS_MODEL_FULL)
     # (a kind with no instance is skipped: each array a call passes costs a reference count)
     if tk.n and (thr.pressure_fed or want_out):
-        pressurisation.fill_gas(x, tk, at, td)  # tank gas from the masses (issue 16)
+        pressurisation.fill_gas(x, m.pressure, at, gd)  # tank gas from the masses (issue 16)
     if thr.n:
-        thrusters.state(t, thr, seg.t0, seg.thr_a, seg.thr_b, A, fl, td)  # nozzle outflows
+        thrusters.state(t, thr, m.pressure, seg.t0, seg.thr_a, seg.thr_b, A, fl, gd)  # outflows
     if tk.n:
         tanks.state(x, tk, at, A, fl, td)  # fuel bodies
     if pend.n:
@@ -114,8 +114,8 @@ def coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
         P_exh, H_exh = thrusters.exhaust_momenta(x, at)
         hub.outputs(x, body, mp, mom, X_B, r_CN_N, gravity.potential_per_mass(m.gravity, r_CN_N),
                     P_exh, H_exh, out)
-        tanks.outputs(x, tk, at, td, out)
-        thrusters.outputs(x, thr, at, fl, A, td, out)
+        tanks.outputs(x, tk, at, td, gd, out)
+        thrusters.outputs(x, thr, at, fl, A, gd, out)
         pendulums.outputs(x, pend, at, pd, out)
         pointing.outputs(at, aux, prescribed, out)
 

@@ -32,6 +32,7 @@ import math
 
 import numpy as np
 
+from propdyn.engine.effectors.pressurisation import PC_MODEL
 from propdyn.engine.model import GRAVITY_NONE
 from propdyn.engine.orbits import rv_to_elements
 from propdyn.engine.pressure_formulas import PERF_CONSTANT
@@ -108,7 +109,7 @@ class BurnLedger:
                f"burn_{i}_propellant": float(b.expelled[j] - a.expelled[j]),
                f"burn_{i}_propellant_all_thrusters": float(np.sum(b.expelled - a.expelled)),
                f"burn_{i}_start_mass": a.mass}
-        if self.model.kernel.thrusters.perf_model[j] == PERF_CONSTANT:  # one Isp (issue 16)
+        if self.model.kernel.pressure.perf_codes[j, PC_MODEL] == PERF_CONSTANT:  # one Isp
             out[f"burn_{i}_tsiolkovsky_propellant"] = a.mass * -math.expm1(-dv / c)
         if self.model.kernel.gravity.model != GRAVITY_NONE:
             out[f"burn_{i}_plane_change_deg"] = math.degrees(_angle(a.h_N, b.h_N))

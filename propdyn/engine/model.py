@@ -23,6 +23,8 @@ from propdyn.engine.effectors.gravity import (  # noqa: F401 - re-exported
 )
 from propdyn.engine.effectors.hub import HubParams
 from propdyn.engine.effectors.pendulums import PendulumData, PendulumParams
+from propdyn.engine.effectors.pressurisation import GasData, PressureParams
+from propdyn.engine.effectors import pressurisation
 from propdyn.engine.effectors.pointing import (  # noqa: F401 - re-exported
     POINT_FIXED, POINT_FREE, POINT_VELOCITY,
 )
@@ -41,6 +43,7 @@ class KernelModel(NamedTuple):
     tanks: TankParams
     thrusters: ThrusterParams
     pendulums: PendulumParams
+    pressure: PressureParams  # tank gas and feed performance (issue 16), read by its roles only
     mass_model: int
     at: Offsets  # where each block starts (model_layout)
 
@@ -86,13 +89,15 @@ class Workspace(NamedTuple):
     fl: Flows  # thrusters
     td: TankData
     pd: PendulumData
+    gas: GasData  # the tanks' gas (pressurisation.fill_gas)
 
 
 def new_workspace(kernel: KernelModel) -> Workspace:
     return Workspace(new_mass_props(), new_system(), new_momenta(),
-                     thrusters.new_data(kernel.thrusters.n, kernel.tanks.n),
+                     thrusters.new_data(kernel.thrusters.n),
                      tanks.new_data(kernel.tanks.n),
-                     pendulums.new_data(kernel.pendulums.n))
+                     pendulums.new_data(kernel.pendulums.n),
+                     pressurisation.new_data(kernel.tanks.n, kernel.thrusters.n))
 
 
 class Segment(NamedTuple):

@@ -116,12 +116,12 @@ class _Run:
         """(tau, tank, kind): the first tank to run dry or lock up within `horizon`."""
         k = self.model.kernel
         return next_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,
-                               x[self.model.layout.tanks].copy(), k.tanks, k.thrusters,
+                               x[self.model.layout.tanks].copy(), k.pressure, k.thrusters,
                                self.empty, horizon)
 
     def tank_event(self, x: np.ndarray, t: float, tank: int, kind: int) -> None:
         """At a tank event: its mass set exactly to the corner (0, or the lock-up mass)."""
-        x[self.model.layout.tanks.start + tank] = corner_mass(self.model.kernel.tanks, tank, kind)
+        x[self.model.layout.tanks.start + tank] = corner_mass(self.model.kernel.pressure, tank, kind)
         name = self.model.tank_names[tank]
         if kind == EVENT_EMPTY:  # its thrusters lose that feed
             self.empty[tank] = True

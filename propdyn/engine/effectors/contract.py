@@ -51,6 +51,20 @@ class MassProps(NamedTuple):
     s: np.ndarray  # (2,) M mass, MDOT its rate
 
 
+# rows of Flows.v, per nozzle j: NU the flow per unit share of [A] (throttle x full-throttle
+# flow), NUDOT its rate, MU the outflow (eq. 58: sum_i A_ij nu_j), MUDOT its rate, C the
+# exhaust speed Isp g0 at the present feed, CDOT its rate
+NU, NUDOT, MU, MUDOT, C, CDOT = range(6)
+FLOW_ROWS = 6
+
+
+class Flows(NamedTuple):
+    """The nozzles' flows (filled by thrusters.state), read by tanks, flow lines, pointing."""
+
+    v: np.ndarray  # (6, n_thr) rows NU, NUDOT, MU, MUDOT, C, CDOT
+    F: np.ndarray  # (n_thr, 3) thrust, body frame (filled by thrusters.coupled_terms)
+
+
 class Momenta(NamedTuple):
     """Relative to B's translation: P_B = int v_rel dm, H_B = int r x v_rel dm, T_B."""
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from propdyn.engine.effectors.contract import NU, NUDOT
 from propdyn.engine.vec import add3, tcross
 
 
@@ -39,8 +40,8 @@ def _all_lines(tk, pend, thr, A, fl, td, pd, a, b, momentum):
     for j in range(thr.n):
         rN = thr.r_NB_B[j]
         for i in range(tk.n):
-            mu_ij = A[i, j] * fl.nu[j]
-            mudot_ij = A[i, j] * fl.nudot[j]
+            mu_ij = A[i, j] * fl.v[NU, j]
+            mudot_ij = A[i, j] * fl.v[NUDOT, j]
             if mu_ij == 0.0 and mudot_ij == 0.0:
                 continue
             _line(tk.rigid_share[i], mu_ij, mudot_ij, td.r[i], td.rp[i], rN, a, b, momentum)

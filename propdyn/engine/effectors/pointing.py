@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from propdyn.engine.effectors.contract import C, CDOT, MU, MUDOT
 from propdyn.engine.effectors.hub import X
 from propdyn.engine.gnc.references import velocity_frame
 from propdyn.engine.layout import Field, Kind, field_offsets
@@ -70,8 +71,8 @@ def record(thr, fl, m_sc, mdot_sc, r_CN_N, aux):
     is 0 unless the thruster is pressure-fed), r_CN_N."""
     aux[A_M], aux[A_MDOT] = m_sc, mdot_sc
     for j in range(thr.n):
-        if fl.mu[j] != 0.0 or fl.mudot[j] != 0.0:
-            s_Fdot = -(fl.c[j] * fl.mudot[j] + fl.cdot[j] * fl.mu[j])
+        if fl.v[MU, j] != 0.0 or fl.v[MUDOT, j] != 0.0:
+            s_Fdot = -(fl.v[C, j] * fl.v[MUDOT, j] + fl.v[CDOT, j] * fl.v[MU, j])
             for a in range(3):
                 aux[A_F + a] += fl.F[j, a]
                 aux[A_FDOT + a] += s_Fdot * thr.exhaust_B[j, a]

@@ -7,7 +7,8 @@ r' = r_m mdot, r'' = r_mm mdot^2 + r_m mddot, I' = I_m mdot. Mass rates (eqs. 58
 [A] constant over the segment): mdot_i = -sum_j A_ij nu_j, negative while feeding. A
 pendulum that drains with a tank carries its share of that tank's propellant; the rest is
 the tank's rigid part. A tank's gas (issue 16, effectors/pressurisation.py) is algebraic
-in its mass: pressure, ullage and temperature are outputs, and the feed pressure of the
+in its mass (its parameters and data apart, m.pressure and the workspace's gas):
+pressure, ullage and temperature are outputs, and the feed pressure of the
 pressure-dependent thrusters.
 """
 
@@ -18,7 +19,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from propdyn.engine.effectors.contract import HP, IBP_W, M, MDOT, MR, Q, QP, QPP, H
+from propdyn.engine.effectors.contract import (
+    HP, IBP_W, MDOT, MR, NU, NUDOT, QP, QPP, H, M, Q,
+)
+from propdyn.engine.effectors.pressurisation import G_P, G_P_BOTTLE, G_T, G_V
 from propdyn.engine.effectors.tank_models import fuel_properties
 from propdyn.engine.layout import Field, Kind, field_offsets
 from propdyn.engine.vec import congruence_into, cross, mv, tcross
@@ -45,9 +49,6 @@ class TankParams(NamedTuple):
     r_TB_B: np.ndarray  # (n, 3) tank centre
     dcm_TB: np.ndarray  # (n, 3, 3) [TB]: v_T = [TB] v_B
     rigid_share: np.ndarray  # (n,) share of the propellant not carried by pendulums
-    gas_model: np.ndarray  # (n,) int64 pressure_formulas.PRESSURISATION_MODELS code
-    gas: np.ndarray  # (n, k) columns pressure_formulas.GAS_PARAMETERS
-    lockup_mass: np.ndarray  # (n,) [kg] regulator lock-up (<= 0: none)
 
 
 class TankData(NamedTuple):
@@ -61,19 +62,12 @@ class TankData(NamedTuple):
     Ip_Fc: np.ndarray  # (n, 3, 3) its body rate
     r_work: np.ndarray  # (3, 3) the tank model's r, dr/dm, d2r/dm2 (tank frame)
     I_work: np.ndarray  # (3, 3, 3) its I, dI/dm, d2I/dm2
-    p: np.ndarray  # (n,) gas pressure [Pa] (pressurisation.fill_gas)
-    dp_dm: np.ndarray  # (n,) [Pa/kg]
-    T: np.ndarray  # (n,) gas temperature [K]
-    dT_dm: np.ndarray  # (n,) [K/kg]
-    V_g: np.ndarray  # (n,) ullage [m^3]
-    p_b: np.ndarray  # (n,) bottle pressure [Pa]
-    T_b: np.ndarray  # (n,) bottle gas temperature [K]
 
 
 def new_data(n: int) -> TankData:
     return TankData(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)),
                     np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3)),
-                    np.zeros((3, 3)), np.zeros((3, 3, 3)), *(np.zeros(n) for _ in range(7)))
+                    np.zeros((3, 3)), np.zeros((3, 3, 3)))
 
 
 @njit(cache=True)
@@ -85,9 +79,9 @@ def state(x, tk, at, A, fl, td):
         mi = max(x[at.i_tank + i], 0.0)
         mdot = 0.0
         mddot = 0.0
-        for j in range(fl.nu.shape[0]):  # eqs. 58, 60 with constant [A] over the segment
-            mdot -= A[i, j] * fl.nu[j]
-            mddot -= A[i, j] * fl.nudot[j]
+        for j in range(fl.v.shape[1]):  # eqs. 58, 60 with constant [A] over the segment
+            mdot -= A[i, j] * fl.v[NU, j]
+            mddot -= A[i, j] * fl.v[NUDOT, j]
         td.mass[i], td.mdot[i], td.mddot[i] = mi, mdot, mddot
         s = tk.rigid_share[i]  # the pendulums of this tank carry the rest
         mrdot, mrddot = s * mdot, s * mddot
@@ -168,13 +162,14 @@ def derivatives(tk, at, td, xdot):
 
 
 @njit(cache=True)
-def outputs(x, tk, at, td, out):
+def outputs(x, tk, at, td, gd, out):
+    """gd: the tanks' gas (pressurisation.GasData, filled when outputs are wanted)."""
     for i in range(tk.n):
         o = at.o_tank + i * O.size
         out[o + O.mass] = max(x[at.i_tank + i], 0.0)
         out[o + O.mass_rate] = td.mdot[i]
         out[o + O.r_TcB_B:o + O.r_TcB_B + 3] = td.r[i]
-        out[o + O.pressure] = td.p[i]
-        out[o + O.ullage_volume] = td.V_g[i]
-        out[o + O.gas_temperature] = td.T[i]
-        out[o + O.bottle_pressure] = td.p_b[i]
+        out[o + O.pressure] = gd.tank[G_P, i]
+        out[o + O.ullage_volume] = gd.tank[G_V, i]
+        out[o + O.gas_temperature] = gd.tank[G_T, i]
+        out[o + O.bottle_pressure] = gd.tank[G_P_BOTTLE, i]

@@ -19,8 +19,12 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from propdyn.engine.effectors.contract import C, CDOT, FLOW_ROWS, MU, MUDOT, NU, NUDOT, Flows
 from propdyn.engine.effectors.hub import X as HUB
-from propdyn.engine.effectors.pressurisation import PERF_CONSTANT, feed, full_throttle
+from propdyn.engine.effectors.pressurisation import (
+    D_C_P, D_C_T, D_Q_P, D_Q_T, G_DP_DM, G_DT_DM, G_MDOT, G_P, G_T, PC_MODEL, PERF_CONSTANT,
+    feed, full_throttle,
+)
 from propdyn.engine.formulas import G0
 from propdyn.engine.layout import Field, Kind, field_offsets
 from propdyn.engine.vec import add3, tcross, tmtv, tmv
@@ -56,43 +60,21 @@ class ThrusterParams(NamedTuple):
     max_flow: np.ndarray  # (n,) full-throttle outflow T / (Isp g0) [kg/s]
     exhaust_speed: np.ndarray  # (n,) Isp g0 [m/s]
     disc_J_B: np.ndarray  # (n, 3, 3) nozzle-disc second moment per unit mass (eq. 54)
-    # performance against feed pressure (issue 16; pressure_formulas.PERFORMANCE_MODELS)
-    perf_model: np.ndarray  # (n,) int64 PERF_CONSTANT, PERF_TABLE, PERF_POLYNOMIAL
-    table: np.ndarray  # (n, 3, k) rows: pressure [Pa], thrust [N], isp [s] (padded)
-    table_n: np.ndarray  # (n,) int64 rows used
-    extrapolate: np.ndarray  # (n,) bool
-    poly: np.ndarray  # (n, 2, 16) GMAT's C1..C16, K1..K16
-    t_ref: np.ndarray  # (n,) [Celsius] GMAT's reference temperature
-    orifice: np.ndarray  # (n, 3) leaks through an orifice: Cd A [m^2], density, ambient [Pa]
-    pressure_fed: bool  # any thruster's flow depends on its feed pressure
+    pressure_fed: bool  # any thruster's flow depends on its feed pressure (m.pressure)
 
 
-class Flows(NamedTuple):
-    nu: np.ndarray  # (n,) flow per unit share of [A] (throttle x full flow)
-    nudot: np.ndarray
-    mu: np.ndarray  # (n,) outflow
-    mudot: np.ndarray
-    F: np.ndarray  # (n, 3) thrust, body frame (filled by coupled_terms)
-    c: np.ndarray  # (n,) exhaust speed Isp g0 at the present feed
-    cdot: np.ndarray  # (n,) its rate
-    dQ: np.ndarray  # (n, 2) d(full-throttle flow)/d(p, T)
-    dc: np.ndarray  # (n, 2) d(exhaust speed)/d(p, T)
-    mdot_tank: np.ndarray  # (n_tank,) scratch: tank rates for the chain rule
-
-
-def new_data(n: int, n_tank: int = 0) -> Flows:
-    return Flows(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3)),
-                 np.zeros(n), np.zeros(n), np.zeros((n, 2)), np.zeros((n, 2)),
-                 np.zeros(n_tank))
+def new_data(n: int) -> Flows:
+    return Flows(np.zeros((FLOW_ROWS, n)), np.zeros((n, 3)))
 
 
 @njit(cache=True, inline="always")
-def state(t, thr, t0, thr_a, thr_b, A, fl, td):
+def state(t, thr, ps, t0, thr_a, thr_b, A, fl, gd):
     """Per nozzle: `nu`, the flow each unit share of [A] delivers, and the outflow
     `mu = nu * feed`, feed = sum of the live shares: a nozzle loses the feed of an empty
     tank (its row of [A] is zeroed), the other tanks keep supplying their share. The
     segment's throttles are thr_a + thr_b (t - t0). A pressure-fed thruster's full flow
-    and exhaust speed come from its feed (td: the tanks' gas, already filled)."""
+    and exhaust speed come from its feed (gd: the tanks' gas, already filled; ps: their
+    performance, pressurisation.PressureParams)."""
     for j in range(thr.n):
         feed = 0.0
         for i in range(A.shape[0]):
@@ -101,19 +83,19 @@ def state(t, thr, t0, thr_a, thr_b, A, fl, td):
         # its slope already (deciding the slope from the level would put a jump inside the
         # first step); the clip only absorbs round-off at a ramp's end
         level = max(thr_a[j] + thr_b[j] * (t - t0), 0.0)
-        fl.nu[j] = level * thr.max_flow[j]
-        fl.nudot[j] = thr_b[j] * thr.max_flow[j]
-        fl.c[j] = thr.exhaust_speed[j]
-        fl.cdot[j] = 0.0
-        fl.mu[j] = fl.nu[j] * feed
-        fl.mudot[j] = fl.nudot[j] * feed
+        fl.v[NU, j] = level * thr.max_flow[j]
+        fl.v[NUDOT, j] = thr_b[j] * thr.max_flow[j]
+        fl.v[C, j] = thr.exhaust_speed[j]
+        fl.v[CDOT, j] = 0.0
+        fl.v[MU, j] = fl.v[NU, j] * feed
+        fl.v[MUDOT, j] = fl.v[NUDOT, j] * feed
         fl.F[j, 0], fl.F[j, 1], fl.F[j, 2] = 0.0, 0.0, 0.0
     if thr.pressure_fed:
-        pressure_fed_flows(t, thr, t0, thr_a, thr_b, A, fl, td)
+        pressure_fed_flows(t, thr, ps, t0, thr_a, thr_b, A, fl, gd)
 
 
 @njit(cache=True)
-def pressure_fed_flows(t, thr, t0, thr_a, thr_b, A, fl, td):
+def pressure_fed_flows(t, thr, ps, t0, thr_a, thr_b, A, fl, gd):
     """Flows of the pressure-dependent thrusters at the feed (pressurisation.feed), then
     their rates by the chain rule: with Q_j(p_j, T_j) the full-throttle flow,
         nu_j = u_j Q_j,  mdot_i = -sum_j A_ij nu_j                          (eqs. 58, 60)
@@ -124,37 +106,39 @@ def pressure_fed_flows(t, thr, t0, thr_a, thr_b, A, fl, td):
     eq. 26 and the flow lines' h'."""
     n_tank = A.shape[0]
     for j in range(thr.n):
-        s, p, T = feed(A, j, td.p, td.T)
-        if thr.perf_model[j] == PERF_CONSTANT or s == 0.0:
+        s, p, T = feed(A, j, gd.tank[G_P], gd.tank[G_T])
+        if ps.perf_codes[j, PC_MODEL] == PERF_CONSTANT or s == 0.0:
             continue
-        Q, Qp, QT, c, cp, cT = full_throttle(thr, j, p, T)
+        Q, Qp, QT, c, cp, cT = full_throttle(thr, ps, j, p, T)
         level = max(thr_a[j] + thr_b[j] * (t - t0), 0.0)
-        fl.nu[j] = level * Q
-        fl.nudot[j] = thr_b[j] * Q
-        fl.c[j] = c
-        fl.dQ[j, 0], fl.dQ[j, 1], fl.dc[j, 0], fl.dc[j, 1] = Qp, QT, cp, cT
-    mdot = fl.mdot_tank
+        fl.v[NU, j] = level * Q
+        fl.v[NUDOT, j] = thr_b[j] * Q
+        fl.v[C, j] = c
+        d = gd.feed[j]
+        d[D_Q_P], d[D_Q_T], d[D_C_P], d[D_C_T] = Qp, QT, cp, cT
+    mdot, dp_dm, dT_dm = gd.tank[G_MDOT], gd.tank[G_DP_DM], gd.tank[G_DT_DM]
     for i in range(n_tank):
         mdot[i] = 0.0
         for j in range(thr.n):
-            mdot[i] -= A[i, j] * fl.nu[j]
+            mdot[i] -= A[i, j] * fl.v[NU, j]
     for j in range(thr.n):
-        if thr.perf_model[j] == PERF_CONSTANT:
+        if ps.perf_codes[j, PC_MODEL] == PERF_CONSTANT:
             continue
         s, pdot, Tdot = 0.0, 0.0, 0.0
         for i in range(n_tank):
             if A[i, j] != 0.0:
                 s += A[i, j]
-                pdot += A[i, j] * td.dp_dm[i] * mdot[i]
-                Tdot += A[i, j] * td.dT_dm[i] * mdot[i]
+                pdot += A[i, j] * dp_dm[i] * mdot[i]
+                Tdot += A[i, j] * dT_dm[i] * mdot[i]
         if s == 0.0:
             continue
         pdot, Tdot = pdot / s, Tdot / s
         level = max(thr_a[j] + thr_b[j] * (t - t0), 0.0)
-        fl.nudot[j] += level * (fl.dQ[j, 0] * pdot + fl.dQ[j, 1] * Tdot)
-        fl.cdot[j] = fl.dc[j, 0] * pdot + fl.dc[j, 1] * Tdot
-        fl.mu[j] = fl.nu[j] * s
-        fl.mudot[j] = fl.nudot[j] * s
+        d = gd.feed[j]
+        fl.v[NUDOT, j] += level * (d[D_Q_P] * pdot + d[D_Q_T] * Tdot)
+        fl.v[CDOT, j] = d[D_C_P] * pdot + d[D_C_T] * Tdot
+        fl.v[MU, j] = fl.v[NU, j] * s
+        fl.v[MUDOT, j] = fl.v[NUDOT, j] * s
 
 
 @njit(cache=True)
@@ -165,10 +149,10 @@ def coupled_terms(thr, fl, body, system):
     f = system.f
     w0, w1, w2 = body.omega[0], body.omega[1], body.omega[2]
     for j in range(thr.n):
-        if fl.mu[j] == 0.0 and fl.mudot[j] == 0.0:
+        if fl.v[MU, j] == 0.0 and fl.v[MUDOT, j] == 0.0:
             continue
         n0, n1, n2 = thr.r_NB_B[j, 0], thr.r_NB_B[j, 1], thr.r_NB_B[j, 2]
-        s_F = -fl.c[j] * fl.mu[j]  # eq. 27, ERRATA 1: opposite the exhaust
+        s_F = -fl.v[C, j] * fl.v[MU, j]  # eq. 27, ERRATA 1: opposite the exhaust
         e = thr.exhaust_B[j]
         F0, F1, F2 = s_F * e[0], s_F * e[1], s_F * e[2]
         fl.F[j, 0], fl.F[j, 1], fl.F[j, 2] = F0, F1, F2
@@ -176,13 +160,13 @@ def coupled_terms(thr, fl, body, system):
         t0, t1, t2 = tcross(n0, n1, n2, F0, F1, F2)  # eq. 52: thrust torque about B
         add3(f, 3, 1.0, t0, t1, t2)
         if body.full:
-            add3(f, 0, -fl.mudot[j], n0, n1, n2)
+            add3(f, 0, -fl.v[MUDOT, j], n0, n1, n2)
             t0, t1, t2 = tcross(w0, w1, w2, n0, n1, n2)
-            add3(f, 0, -2.0 * fl.mu[j], t0, t1, t2)
+            add3(f, 0, -2.0 * fl.v[MU, j], t0, t1, t2)
             rn2 = n0 * n0 + n1 * n1 + n2 * n2
             rnw = n0 * w0 + n1 * w1 + n2 * w2
             J0, J1, J2 = tmv(thr.disc_J_B[j], w0, w1, w2)
-            add3(f, 3, -fl.mu[j], rn2 * w0 - n0 * rnw + J0, rn2 * w1 - n1 * rnw + J1,
+            add3(f, 3, -fl.v[MU, j], rn2 * w0 - n0 * rnw + J0, rn2 * w1 - n1 * rnw + J1,
                  rn2 * w2 - n2 * rnw + J2)
 
 
@@ -198,11 +182,11 @@ def derivatives(x, thr, at, fl, body, m_sc, xdot):
     w0, w1, w2 = body.omega[0], body.omega[1], body.omega[2]
     BN = body.BN
     for j in range(thr.n):
-        mu = fl.mu[j]
+        mu = fl.v[MU, j]
         if mu == 0.0:
             continue
         rN = thr.r_NB_B[j]
-        ce = fl.c[j]
+        ce = fl.v[C, j]
         e = thr.exhaust_B[j]
         x0, x1, x2 = tcross(w0, w1, w2, rN[0], rN[1], rN[2])
         v0, v1, v2 = tmtv(BN, x0 + ce * e[0], x1 + ce * e[1], x2 + ce * e[2])
@@ -225,8 +209,8 @@ def outflow_moment(thr, fl, c):
     """X_B = sum_j mu_j (r_Nj - c): the momentum of the internal flow not carried by C."""
     X_B = np.zeros(3)
     for j in range(thr.n):
-        if fl.mu[j] != 0.0:
-            X_B += fl.mu[j] * (thr.r_NB_B[j] - c)
+        if fl.v[MU, j] != 0.0:
+            X_B += fl.v[MU, j] * (thr.r_NB_B[j] - c)
     return X_B
 
 
@@ -238,13 +222,13 @@ def exhaust_momenta(x, at):
 
 
 @njit(cache=True)
-def outputs(x, thr, at, fl, A, td, out):
+def outputs(x, thr, at, fl, A, gd, out):
     for j in range(thr.n):
         o = at.o_thr + j * O.size
         out[o + O.thrust] = np.sqrt(fl.F[j] @ fl.F[j])
-        out[o + O.mass_rate] = -fl.mu[j]
+        out[o + O.mass_rate] = -fl.v[MU, j]
         out[o + O.propellant_used] = x[at.i_thr + S.propellant_used * thr.n + j]
         out[o + O.delta_v] = x[at.i_thr + S.delta_v * thr.n + j]
-        out[o + O.isp] = fl.c[j] / G0
-        s, p, _ = feed(A, j, td.p, td.T)
+        out[o + O.isp] = fl.v[C, j] / G0
+        s, p, _ = feed(A, j, gd.tank[G_P], gd.tank[G_T])
         out[o + O.feed_pressure] = p if s != 0.0 else 0.0

@@ -13,6 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from propdyn.engine import pressure_formulas as pf
+from propdyn.engine.effectors.contract import C, CDOT, MU, MUDOT, NU
 from propdyn.engine.formulas import G0
 from tests.engine.builders import CLOSED_PAIRS, build, closed_system_drift, free_space, run
 
@@ -178,20 +179,20 @@ def test_flow_rate_chain_rule_against_finite_differences():
                   np.zeros(3), np.zeros(3), new_workspace(k))
     t = 3.0
     f = rhs(t, x, k, seg)
-    mu, mudot = seg.work.fl.mu[0], seg.work.fl.mudot[0]
+    mu, mudot = seg.work.fl.v[MU, 0], seg.work.fl.v[MUDOT, 0]
     mddot = seg.work.td.mddot[0]
-    cdot = seg.work.fl.cdot[0]
+    cdot = seg.work.fl.v[CDOT, 0]
     h = 1e-3
     rp, rm = rhs(t + h, x + h * f, k, seg), None
-    mu_p, mdot_p, c_p = seg.work.fl.mu[0], seg.work.td.mdot[0], seg.work.fl.c[0]
+    mu_p, mdot_p, c_p = seg.work.fl.v[MU, 0], seg.work.td.mdot[0], seg.work.fl.v[C, 0]
     rm = rhs(t - h, x - h * f, k, seg)
-    mu_m, mdot_m, c_m = seg.work.fl.mu[0], seg.work.td.mdot[0], seg.work.fl.c[0]
+    mu_m, mdot_m, c_m = seg.work.fl.v[MU, 0], seg.work.td.mdot[0], seg.work.fl.v[C, 0]
     assert rp is not None and rm is not None and mu > 0.0
     assert mudot == pytest.approx((mu_p - mu_m) / (2 * h), rel=1e-7)
     assert mddot == pytest.approx((mdot_p - mdot_m) / (2 * h), rel=1e-7)
     assert cdot == pytest.approx((c_p - c_m) / (2 * h), rel=1e-6)
     # the pressure-dependent part is not negligible here: without it the rate is off
-    assert abs(mudot - 0.01 * seg.work.fl.nu[0] / 0.4) > 1e-3 * abs(mudot)
+    assert abs(mudot - 0.01 * seg.work.fl.v[NU, 0] / 0.4) > 1e-3 * abs(mudot)
 
 
 def test_lockup_event_and_bottle():

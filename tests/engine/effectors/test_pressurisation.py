@@ -10,7 +10,7 @@ from scipy.integrate import quad, solve_ivp
 
 from propdyn.engine import pressure_formulas as pf
 from propdyn.engine.effectors import pressurisation as pr
-from propdyn.engine.effectors.tanks import TankParams
+from propdyn.engine.effectors.pressurisation import pressure_params
 from propdyn.engine.effectors.thrusters import ThrusterParams
 from propdyn.engine.formulas import G0
 
@@ -149,8 +149,8 @@ def test_gmat_polynomial_value_and_derivatives():
 
 
 def thruster(model, thrust=1.0, isp=220.0, table=None, poly=None):
-    """One thruster's ThrusterParams (the real type: a kernel's cache must never hold a
-    test's types, or production runs could not load it)."""
+    """One thruster: its ThrusterParams and its PressureParams fields (the real types: a
+    kernel's cache must never hold a test's types, or production runs could not load it)."""
     tab = np.zeros((1, 3, 4))
     n_pts = 0
     if table is not None:
@@ -162,10 +162,10 @@ def thruster(model, thrust=1.0, isp=220.0, table=None, poly=None):
     return ThrusterParams(
         n=1, r_NB_B=np.zeros((1, 3)), exhaust_B=np.array([[0.0, 0.0, -1.0]]),
         max_flow=np.array([thrust / (isp * G0)]), exhaust_speed=np.array([isp * G0]),
-        disc_J_B=np.zeros((1, 3, 3)), perf_model=np.array([model], dtype=np.int64),
-        table=tab, table_n=np.array([n_pts], dtype=np.int64),
-        extrapolate=np.array([False]), poly=pol, t_ref=np.array([20.0]),
-        orifice=np.zeros((1, 3)), pressure_fed=model != pf.PERF_CONSTANT)
+        disc_J_B=np.zeros((1, 3, 3)), pressure_fed=model != pf.PERF_CONSTANT), dict(
+        perf_model=np.array([model], dtype=np.int64), table=tab,
+        table_n=np.array([n_pts], dtype=np.int64), extrapolate=np.array([False]), poly=pol,
+        t_ref=np.array([20.0]), orifice=np.zeros((1, 3)))
 
 
 def test_full_throttle_flow_is_thrust_over_isp_g0_with_its_derivatives():
@@ -174,25 +174,25 @@ def test_full_throttle_flow_is_thrust_over_isp_g0_with_its_derivatives():
     poly[0, 14], poly[0, 15] = 0.1, 1e-4  # temperature exponent 1 + C15 + C16 P
     poly[1, :4] = [200.0, 0.01, 10.0, 1e-3]
     poly[1, 14] = -0.05
-    thr = thruster(pf.PERF_POLYNOMIAL, poly=poly)
+    thr, perf = thruster(pf.PERF_POLYNOMIAL, poly=poly)
+    ps = pressure(pf.BLOWDOWN, gas_row(**GMAT_TANK), perf)
     p, T = 1.2e6, 300.0
-    Q, dQp, dQT, c, dcp, dcT = pr.full_throttle(thr, 0, p, T)
+    Q, dQp, dQT, c, dcp, dcT = pr.full_throttle(thr, ps, 0, p, T)
     F = pr.gmat_polynomial(poly[0], p / 1e3, T - 273.15, 20.0)[0]
     I = pr.gmat_polynomial(poly[1], p / 1e3, T - 273.15, 20.0)[0]
     assert Q == pytest.approx(F / (I * G0), rel=1e-15) and c == pytest.approx(I * G0)
-    at = lambda pp, TT, k: pr.full_throttle(thr, 0, pp, TT)[k]  # noqa: E731
+    at = lambda pp, TT, k: pr.full_throttle(thr, ps, 0, pp, TT)[k]  # noqa: E731
     assert dQp == pytest.approx(_fd(lambda x: at(x, T, 0), p, 10.0), rel=1e-7)
     assert dQT == pytest.approx(_fd(lambda x: at(p, x, 0), T, 1e-3), rel=1e-7)
     assert dcp == pytest.approx(_fd(lambda x: at(x, T, 3), p, 10.0), rel=1e-7)
     assert dcT == pytest.approx(_fd(lambda x: at(p, x, 3), T, 1e-3), rel=1e-7)
 
 
-def _one_tank(model, row):
+def pressure(model, row, perf):
+    """PressureParams of one tank of gas model `model` (gas row `row`) and one thruster."""
     m_lock = pf.lockup_mass(row) if model == pf.REGULATED_THEN_BLOWDOWN else -1.0
-    return TankParams(n=1, model=np.zeros(1, dtype=np.int64), geometry=np.zeros((1, 3)),
-                      r_TB_B=np.zeros((1, 3)), dcm_TB=np.eye(3).reshape(1, 3, 3),
-                      rigid_share=np.ones(1), gas_model=np.array([model], dtype=np.int64),
-                      gas=row.reshape(1, -1), lockup_mass=np.array([m_lock]))
+    return pressure_params(gas_model=[model], gas=row.reshape(1, -1), lockup_mass=[m_lock],
+                           **perf)
 
 
 def test_blowdown_empty_instant_in_closed_form():
@@ -200,8 +200,8 @@ def test_blowdown_empty_instant_in_closed_form():
     V m - m^2/(2 rho) = V m0 - m0^2/(2 rho) - F0 Vg0 t/(Isp g0); empty at m = 0."""
     row = gas_row(**GMAT_TANK)
     F0, isp = 100.0, 230.0  # at p0; a two-row table through the origin: F = F0 p / p0
-    thr = thruster(pf.PERF_TABLE, table=[[0.0, 3e6], [0.0, 2 * F0], [isp, isp]])
-    tk = _one_tank(pf.BLOWDOWN, row)
+    thr, perf = thruster(pf.PERF_TABLE, table=[[0.0, 3e6], [0.0, 2 * F0], [isp, isp]])
+    tk = pressure(pf.BLOWDOWN, row, perf)
     A = np.ones((1, 1))
     m0, V, rho, vg0 = 756.0, 0.75, 1260.0, 0.15
     t_empty = (V * m0 - m0**2 / (2 * rho)) * isp * G0 / (F0 * vg0)
@@ -228,23 +228,23 @@ def test_event_finder_matches_scipy_on_a_ramp_and_polytropic_gas(performance, re
     against scipy's solve_ivp of the same tank-mass ODE with an event."""
     row = gas_row(**{**GMAT_TANK, "exponent": 1.3})
     if performance == "table":
-        thr = thruster(pf.PERF_TABLE, table=[[0.1e6, 0.6e6, 1.6e6], [20.0, 60.0, 110.0],
+        thr, perf = thruster(pf.PERF_TABLE, table=[[0.1e6, 0.6e6, 1.6e6], [20.0, 60.0, 110.0],
                                              [200.0, 215.0, 228.0]])
     else:
         poly = np.zeros((2, 16))
         poly[0, :3] = [15.0, 0.06, 0.0]  # F = 15 N + 0.06 N/kPa P
         poly[1, :2] = [205.0, 0.015]
-        thr = thruster(pf.PERF_POLYNOMIAL, poly=poly)
-    tk = _one_tank(pf.BLOWDOWN, row)
+        thr, perf = thruster(pf.PERF_POLYNOMIAL, poly=poly)
+    tk = pressure(pf.BLOWDOWN, row, perf)
     a, b = np.array([0.2]), np.array([1e-4])
 
     def rate(t, m):
         p = pf.gas_state(pf.BLOWDOWN, row, max(m[0], 0.0))[0]
         if performance == "table":
-            F, _, I, _ = pf.table_performance(p, thr.table[0, 0], thr.table[0, 1],
-                                              thr.table[0, 2], 3, False)
+            F, _, I, _ = pf.table_performance(p, perf["table"][0, 0], perf["table"][0, 1],
+                                              perf["table"][0, 2], 3, False)
         else:
-            F, I = (pf.gmat_polynomial(c, p / 1e3, 20.0, 20.0)[0] for c in thr.poly[0])
+            F, I = (pf.gmat_polynomial(c, p / 1e3, 20.0, 20.0)[0] for c in perf["poly"][0])
         return [-(a[0] + b[0] * t) * F / (I * G0)]
     empty = lambda t, m: m[0]  # noqa: E731
     empty.terminal = True
@@ -259,8 +259,8 @@ def test_lockup_instant():
     """While regulated the feed is at p_set: constant flow, so lock-up comes after
     (m0 - m_lock) / Q(p_set); then emptying follows the blow-down."""
     row = bottle_row(1.0)
-    thr = thruster(pf.PERF_TABLE, table=[[0.2e6, 2e6], [2.0, 20.0], [220.0, 220.0]])
-    tk = _one_tank(pf.REGULATED_THEN_BLOWDOWN, row)
+    thr, perf = thruster(pf.PERF_TABLE, table=[[0.2e6, 2e6], [2.0, 20.0], [220.0, 220.0]])
+    tk = pressure(pf.REGULATED_THEN_BLOWDOWN, row, perf)
     m_lock = pf.lockup_mass(row)
     Q = 15.0 / (220.0 * G0)  # F(1.5 MPa) = 15 N
     args = (np.ones(1), np.zeros(1), np.ones((1, 1)))
@@ -272,8 +272,10 @@ def test_lockup_instant():
                                         np.zeros(1, dtype=bool), 1e5)
     assert (who, kind) == (0, pr.EVENT_EMPTY) and np.isfinite(tau)
     # the same with a pressure-independent thruster: closed form (affine flow)
-    const = thruster(pf.PERF_CONSTANT, thrust=15.0)
-    tau_c, who_c, kind_c = pr.next_tank_event(0.0, *args, np.array([30.0]), tk, const,
+    const, const_perf = thruster(pf.PERF_CONSTANT, thrust=15.0)
+    tau_c, who_c, kind_c = pr.next_tank_event(0.0, *args, np.array([30.0]),
+                                              pressure(pf.REGULATED_THEN_BLOWDOWN, row,
+                                                       const_perf), const,
                                               np.zeros(1, dtype=bool), 1e5)
     assert (who_c, kind_c) == (0, pr.EVENT_LOCKUP)
     assert tau_c == pytest.approx((30.0 - m_lock) / Q, rel=1e-13)
