@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 from contextlib import contextmanager
 from typing import Callable, Iterator
@@ -70,12 +71,13 @@ def signal_reason(signum: int) -> str:
 def _on_signal(signum: int, frame: object) -> None:
     """Only records the request (a Python exception raised while compiled code runs can crash
     the process); a run that has not stopped after HARD_EXIT_AFTER signals is abandoned."""
-    global _signals_seen
+    global _signals_seen, _compile_interrupt
     _signals_seen += 1
     name = SIGNAL_NAMES.get(signum, f"signal {signum}")
     request_stop(signal_reason(signum), exit_code_of(signum))
     if _compiling > 0 and _raise_while_compiling is not None and _raise_while_compiling():
-        raise CompileInterrupted(_request)
+        _compile_interrupt = CompileInterrupted(_request)
+        raise _compile_interrupt
     if _signals_seen >= HARD_EXIT_AFTER:
         os.write(2, f"propdyn: {name} {_signals_seen} times and the run has not stopped; "
                     "exiting without a result\n".encode())
@@ -99,6 +101,15 @@ class CompileInterrupted(BaseException):
 
 _compiling = 0  # numba compilations in progress (nested: a kernel compiles its callees)
 _raise_while_compiling: Callable[[], bool] | None = None
+_compile_interrupt: CompileInterrupted | None = None  # raised by _on_signal in this context
+
+
+def reraise_compile_interrupt(exc: Exception) -> None:
+    """Raised inside one of LLVM's ctypes callbacks, a CompileInterrupted is swallowed there
+    (printed as unraisable) and numba fails later with an error of its own ("no compiled
+    object yet for <Library ...>"): that error is the signal's stop, re-raised here."""
+    if _compile_interrupt is not None:
+        raise _compile_interrupt from exc
 
 
 @contextmanager
@@ -106,7 +117,7 @@ def interruptible_compiles(nothing_to_lose: Callable[[], bool]) -> Iterator[None
     """While inside, a SIGINT / SIGTERM (`stop_on_signals`) during a numba compilation raises
     `CompileInterrupted` at once if `nothing_to_lose()` (e.g. no sample taken yet); otherwise,
     and outside compilations, it only requests the stop. Imports numba."""
-    global _raise_while_compiling
+    global _raise_while_compiling, _compile_interrupt
     from numba.core import event
 
     class _Depth(event.Listener):
@@ -121,10 +132,23 @@ def interruptible_compiles(nothing_to_lose: Callable[[], bool]) -> Iterator[None
     listener = _Depth()
     event.register("numba:compile", listener)
     _raise_while_compiling = nothing_to_lose
+    _compile_interrupt = None
+    previous_hook = sys.unraisablehook
+
+    def _quiet(unraisable) -> None:  # swallowed by a ctypes callback: handled as above
+        if not isinstance(unraisable.exc_value, CompileInterrupted):
+            previous_hook(unraisable)
+
+    sys.unraisablehook = _quiet
     try:
         yield
+    except Exception as exc:
+        reraise_compile_interrupt(exc)
+        raise
     finally:
+        sys.unraisablehook = previous_hook
         _raise_while_compiling = None
+        _compile_interrupt = None
         event.unregister("numba:compile", listener)
 
 
@@ -183,15 +207,27 @@ class Interrupted(Exception):
 def raise_on_signals() -> Iterator[None]:
     """While inside: SIGINT and SIGTERM raise `Interrupted` where Python is (never around
     compiled code: a raise there can crash the process). A stop already requested raises
-    at once. Main thread only (elsewhere: no-op)."""
+    at once; any error after a signal is the signal's. Main thread only (elsewhere: no-op)."""
     if _request is not None and _request.exit_code in (130, 143):
         raise Interrupted(_request.exit_code - 128)
+    seen: list[int] = []
 
     def _raise(signum: int, frame: object) -> None:
+        seen.append(signum)
         raise Interrupted(signum)
 
     with _handling(tuple(SIGNAL_NAMES), _raise):
-        yield
+        try:
+            yield
+        except Interrupted:
+            raise
+        except Exception as exc:
+            # raised inside a callback from C code (matplotlib's Agg renderer iterating a
+            # path, say), the Interrupted can come out as that library's own error
+            # ("ValueError: Invalid bounding box"): after a signal, it is the signal's
+            if seen:
+                raise Interrupted(seen[0]) from exc
+            raise
 
 
 class OneShotCheck:

@@ -154,6 +154,7 @@ def simulate(model: CompiledModel, sink: Sink | None = None,
                   _summary(run, writer))
         raise
     except Exception as exc:  # a failed run keeps what it has, marked failed
+        run_control.reraise_compile_interrupt(exc)  # a signal's stop, seen as numba's error
         writer.flush()
         stats = _stats(run, wall0)
         sink.fail(f"{type(exc).__name__}: {exc}", stats, _summary(run, writer))

@@ -108,3 +108,49 @@ def test_progress_moves_during_a_long_coast_with_sparse_samples(integrator, monk
     assert len(times) >= evals // 500 >= 8, (len(times), steps, evals)  # ~400 evals a call
     assert np.all(np.diff(times) >= 0.0) and np.count_nonzero(times < 2000.0) >= 7
     assert times[-1] == 2000.0 and {end for _, end in told} == {2000.0}
+
+
+def test_an_error_after_a_signal_is_the_signals():
+    """A signal's Interrupted raised inside a callback from C code can come out as that
+    library's own error (matplotlib's Agg: "ValueError: Invalid bounding box"): inside
+    raise_on_signals it is the signal's stop all the same, and any other error is kept."""
+    import os
+    import signal
+
+    with pytest.raises(run_control.Interrupted) as caught:
+        with run_control.raise_on_signals():
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(5.0)  # the handler raises here
+            except run_control.Interrupted:
+                raise ValueError("Invalid bounding box") from None  # as the C library does
+    assert caught.value.exit_code == 143
+    assert isinstance(caught.value.__cause__, ValueError)
+    with pytest.raises(ValueError, match="not a signal"):
+        with run_control.raise_on_signals():
+            raise ValueError("not a signal")
+
+
+def test_a_compile_interrupt_swallowed_by_a_callback_still_stops(monkeypatch):
+    """The signal's CompileInterrupted raised inside one of LLVM's ctypes callbacks is
+    swallowed there, and numba then fails with its own error: that error is the stop."""
+    import os
+    import signal
+
+    def ctypes_like_callback():  # ctypes prints what a callback raises, and goes on
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5.0)
+        except BaseException:  # noqa: BLE001 - as ctypes does
+            pass
+
+    with pytest.raises(run_control.CompileInterrupted) as caught:
+        with run_control.stop_on_signals(), \
+                run_control.interruptible_compiles(lambda: True):
+            monkeypatch.setattr(run_control, "_compiling", 1)  # inside a numba compilation
+            ctypes_like_callback()
+            raise RuntimeError("no compiled object yet for <Library 'fill_gas'>")
+    assert "SIGTERM" in str(caught.value) and isinstance(caught.value.__cause__, RuntimeError)
+    with pytest.raises(RuntimeError, match="not a signal"):  # no signal: the error stays
+        with run_control.interruptible_compiles(lambda: True):
+            raise RuntimeError("not a signal")
