@@ -77,13 +77,17 @@ STOPPED_WORDS = ("interrupted by SIGINT", "terminated by SIGTERM")
 
 def assert_consistent(out: Path) -> None:
     """Every file at a final name is a complete result, or a run stopped by the signal
-    (failed, saying so, with samples); no partial file is left."""
+    (failed, saying so, with its samples; none only if it says it was stopped before its
+    first sample: the next run can start just before the signal lands); no partial file
+    is left."""
     assert not list((out / "runs").glob(".*")), "a partial file was left behind"
     for file in finished_files(out):
         with open_result(file, allow_failed=True) as stored:
+            message = str(stored.attrs["message"])
+            has_data = stored.length() > 0 or "before the first sample" in message
             assert stored.status == "complete" or (
-                any(w in str(stored.attrs["message"]) for w in STOPPED_WORDS)
-                and stored.length() > 0), (file, stored.status, stored.attrs["message"])
+                any(w in message for w in STOPPED_WORDS) and has_data), (
+                file, stored.status, message)
 
 
 def complete_files(out: Path) -> list[Path]:
