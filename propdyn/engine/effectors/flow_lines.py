@@ -44,7 +44,7 @@ def _all_lines(tk, pend, thr, A, fl, td, pd, a, b, momentum):
             mudot_ij = A[i, j] * fl.v[NUDOT, j]
             if mu_ij == 0.0 and mudot_ij == 0.0:
                 continue
-            _line(tk.rigid_share[i], mu_ij, mudot_ij, td.r[i], td.rp[i], rN, a, b, momentum)
+            _line(tk.rigid_share[i], mu_ij, mudot_ij, td.r[0, i], td.r[1, i], rN, a, b, momentum)
             for k in range(pend.n):
                 if pend.tank[k] == i:
                     _line(pend.share[k], mu_ij, mudot_ij, pd.r[k], pd.rp[k], rN, a, b,

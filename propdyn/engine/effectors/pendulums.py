@@ -68,6 +68,7 @@ import numpy as np
 from numba import njit
 
 from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP
+from propdyn.engine.effectors.tanks import TK_MASS, TK_MDDOT, TK_MDOT
 from propdyn.engine.layout import Field, Kind, field_offsets
 from propdyn.engine.vec import cross as _cross
 
@@ -325,9 +326,9 @@ def state(x, pend, at, P_B, td, pd):
         pd.coef[k, :] = 0.0
         tank = pend.tank[k]
         if tank >= 0:  # drains with its tank
-            pd.mass[k] = pend.share[k] * td.mass[tank]
-            pd.mdot[k] = pend.share[k] * td.mdot[tank]
-            pd.mddot[k] = pend.share[k] * td.mddot[tank]
+            pd.mass[k] = pend.share[k] * td.m[TK_MASS, tank]
+            pd.mdot[k] = pend.share[k] * td.m[TK_MDOT, tank]
+            pd.mddot[k] = pend.share[k] * td.m[TK_MDDOT, tank]
         pendulum_kinematics(_y4(x, at, k), pend.length[k], pend.d_B[k], P_B[k], pd.r[k],
                             pd.rp[k])
 
@@ -378,7 +379,7 @@ def derivatives(x, pend, at, pd, td, sol, xdot):
     for k in range(pend.n):
         o = at.i_pend + Y.size * k
         phi_ddot, theta_ddot = pendulum_accelerations(pd.coef[k], sol[0:3], sol[3:6])
-        drained = pend.tank[k] >= 0 and td.mass[pend.tank[k]] <= 0.0
+        drained = pend.tank[k] >= 0 and td.m[TK_MASS, pend.tank[k]] <= 0.0
         xdot[o + Y.phi] = 0.0 if drained else x[o + Y.phi_dot]
         xdot[o + Y.theta] = 0.0 if drained else x[o + Y.theta_dot]
         xdot[o + Y.phi_dot] = phi_ddot

@@ -51,22 +51,21 @@ class TankParams(NamedTuple):
     rigid_share: np.ndarray  # (n,) share of the propellant not carried by pendulums
 
 
+TK_MASS, TK_MDOT, TK_MDDOT = range(3)  # rows of TankData.m (few arrays: contract.py)
+
+
 class TankData(NamedTuple):
-    mass: np.ndarray  # (n,) propellant of the whole tank, clipped at 0
-    mdot: np.ndarray  # (n,)
-    mddot: np.ndarray  # (n,)
-    r: np.ndarray  # (n, 3) rigid fuel centre of mass Fc from B
-    rp: np.ndarray  # (n, 3) its body rate
-    rpp: np.ndarray  # (n, 3)
-    I_Fc: np.ndarray  # (n, 3, 3) about Fc, body frame
-    Ip_Fc: np.ndarray  # (n, 3, 3) its body rate
+    m: np.ndarray  # (3, n) rows TK_MASS propellant of the whole tank (clipped at 0), TK_MDOT,
+    #                TK_MDDOT its rates
+    r: np.ndarray  # (3, n, 3) rows: rigid fuel centre of mass Fc from B, its body rate, the
+    #                second
+    I: np.ndarray  # (2, n, 3, 3) rows: inertia about Fc (body frame), its body rate
     r_work: np.ndarray  # (3, 3) the tank model's r, dr/dm, d2r/dm2 (tank frame)
     I_work: np.ndarray  # (3, 3, 3) its I, dI/dm, d2I/dm2
 
 
 def new_data(n: int) -> TankData:
-    return TankData(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)),
-                    np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3)),
+    return TankData(np.zeros((3, n)), np.zeros((3, n, 3)), np.zeros((2, n, 3, 3)),
                     np.zeros((3, 3)), np.zeros((3, 3, 3)))
 
 
@@ -82,12 +81,12 @@ def state(x, tk, at, A, fl, td):
         for j in range(fl.v.shape[1]):  # eqs. 58, 60 with constant [A] over the segment
             mdot -= A[i, j] * fl.v[NU, j]
             mddot -= A[i, j] * fl.v[NUDOT, j]
-        td.mass[i], td.mdot[i], td.mddot[i] = mi, mdot, mddot
+        td.m[TK_MASS, i], td.m[TK_MDOT, i], td.m[TK_MDDOT, i] = mi, mdot, mddot
         s = tk.rigid_share[i]  # the pendulums of this tank carry the rest
         mrdot, mrddot = s * mdot, s * mddot
         fuel_properties(tk.model[i], tk.geometry[i], s * mi, r_T, r_m, r_mm, I_T, I_m, I_mm)
         TB = tk.dcm_TB[i]
-        r, rp, rpp = td.r[i], td.rp[i], td.rpp[i]
+        r, rp, rpp = td.r[0, i], td.r[1, i], td.r[2, i]
         for a in range(3):  # T -> B, chain rule in the fuel mass
             r[a] = tk.r_TB_B[i, a]
             rp[a] = 0.0
@@ -96,8 +95,8 @@ def state(x, tk, at, A, fl, td):
                 r[a] += TB[c, a] * r_T[c]
                 rp[a] += TB[c, a] * r_m[c] * mrdot
                 rpp[a] += TB[c, a] * (r_mm[c] * mrdot * mrdot + r_m[c] * mrddot)
-        congruence_into(TB, I_T, 1.0, td.I_Fc[i])
-        congruence_into(TB, I_m, mrdot, td.Ip_Fc[i])
+        congruence_into(TB, I_T, 1.0, td.I[0, i])
+        congruence_into(TB, I_m, mrdot, td.I[1, i])
 
 
 @njit(cache=True)
@@ -111,9 +110,9 @@ def mass_properties(tk, td, body, mp):
     w0, w1, w2 = omega[0], omega[1], omega[2]
     for i in range(tk.n):
         s = tk.rigid_share[i]
-        mr, mrdot, mrddot = s * td.mass[i], s * td.mdot[i], s * td.mddot[i]
-        r, rp, rpp = td.r[i], td.rp[i], td.rpp[i]
-        I_Fc, Ip_Fc = td.I_Fc[i], td.Ip_Fc[i]
+        mr, mrdot, mrddot = s * td.m[TK_MASS, i], s * td.m[TK_MDOT, i], s * td.m[TK_MDDOT, i]
+        r, rp, rpp = td.r[0, i], td.r[1, i], td.r[2, i]
+        I_Fc, Ip_Fc = td.I[0, i], td.I[1, i]
         rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
         rw = r[0] * w0 + r[1] * w1 + r[2] * w2
         rpw = rp[0] * w0 + rp[1] * w1 + rp[2] * w2
@@ -146,10 +145,10 @@ def momentum(tk, td, body, mom):
     T += omega . I_Fc omega / 2 + m |v_rel|^2 / 2."""
     omega = body.omega
     for i in range(tk.n):
-        mr = tk.rigid_share[i] * td.mass[i]
-        r = td.r[i]
-        v = cross(omega, r) + td.rp[i]
-        Iw = mv(td.I_Fc[i], omega)
+        mr = tk.rigid_share[i] * td.m[TK_MASS, i]
+        r = td.r[0, i]
+        v = cross(omega, r) + td.r[1, i]
+        Iw = mv(td.I[0, i], omega)
         mom.P[:] += mr * v
         mom.H[:] += Iw + mr * cross(r, v)
         mom.T[0] += 0.5 * (omega @ Iw) + 0.5 * mr * (v @ v)
@@ -158,7 +157,7 @@ def momentum(tk, td, body, mom):
 @njit(cache=True, inline="always")
 def derivatives(tk, at, td, xdot):
     for i in range(tk.n):
-        xdot[at.i_tank + i] = td.mdot[i]
+        xdot[at.i_tank + i] = td.m[TK_MDOT, i]
 
 
 @njit(cache=True)
@@ -167,8 +166,8 @@ def outputs(x, tk, at, td, gd, out):
     for i in range(tk.n):
         o = at.o_tank + i * O.size
         out[o + O.mass] = max(x[at.i_tank + i], 0.0)
-        out[o + O.mass_rate] = td.mdot[i]
-        out[o + O.r_TcB_B:o + O.r_TcB_B + 3] = td.r[i]
+        out[o + O.mass_rate] = td.m[TK_MDOT, i]
+        out[o + O.r_TcB_B:o + O.r_TcB_B + 3] = td.r[0, i]
         out[o + O.pressure] = gd.tank[G_P, i]
         out[o + O.ullage_volume] = gd.tank[G_V, i]
         out[o + O.gas_temperature] = gd.tank[G_T, i]

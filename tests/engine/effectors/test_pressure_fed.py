@@ -14,6 +14,7 @@ from scipy.integrate import solve_ivp
 
 from propdyn.engine import pressure_formulas as pf
 from propdyn.engine.effectors.contract import C, CDOT, MU, MUDOT, NU
+from propdyn.engine.effectors.tanks import TK_MDDOT, TK_MDOT
 from propdyn.engine.formulas import G0
 from tests.engine.builders import CLOSED_PAIRS, build, closed_system_drift, free_space, run
 
@@ -180,13 +181,13 @@ def test_flow_rate_chain_rule_against_finite_differences():
     t = 3.0
     f = rhs(t, x, k, seg)
     mu, mudot = seg.work.fl.v[MU, 0], seg.work.fl.v[MUDOT, 0]
-    mddot = seg.work.td.mddot[0]
+    mddot = seg.work.td.m[TK_MDDOT, 0]
     cdot = seg.work.fl.v[CDOT, 0]
     h = 1e-3
     rp, rm = rhs(t + h, x + h * f, k, seg), None
-    mu_p, mdot_p, c_p = seg.work.fl.v[MU, 0], seg.work.td.mdot[0], seg.work.fl.v[C, 0]
+    mu_p, mdot_p, c_p = seg.work.fl.v[MU, 0], seg.work.td.m[TK_MDOT, 0], seg.work.fl.v[C, 0]
     rm = rhs(t - h, x - h * f, k, seg)
-    mu_m, mdot_m, c_m = seg.work.fl.v[MU, 0], seg.work.td.mdot[0], seg.work.fl.v[C, 0]
+    mu_m, mdot_m, c_m = seg.work.fl.v[MU, 0], seg.work.td.m[TK_MDOT, 0], seg.work.fl.v[C, 0]
     assert rp is not None and rm is not None and mu > 0.0
     assert mudot == pytest.approx((mu_p - mu_m) / (2 * h), rel=1e-7)
     assert mddot == pytest.approx((mdot_p - mdot_m) / (2 * h), rel=1e-7)
