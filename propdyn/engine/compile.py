@@ -14,8 +14,8 @@ import numpy as np
 from propdyn.engine.effectors.hub import O as HUB_OUT
 from propdyn.engine.formulas import G0, TANK_GEOMETRY, TANK_MODELS
 from propdyn.engine import pressure_formulas as pf
-from propdyn.engine.flight_software.spec import FlightSoftwareSpec, compile_flight_software
 from propdyn.engine.effectors.pressurisation import pressure_params
+from propdyn.engine.flight_software.spec import FlightSoftwareSpec, compile_flight_software
 from propdyn.engine.model import (
     GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, MASS_MODELS, GravityParams, HubParams, KernelModel,
     PendulumParams, Segment, StateLayout, TankParams, ThrusterParams, new_workspace,
@@ -268,8 +268,8 @@ def compile_model(scenario, source: str | None = None) -> CompiledModel:
     kernel = KernelModel(
         hub=HubParams(float(hub.mass), _vec(hub.r_BcB_B), _mat(hub.inertia_Bc_B)),
         gravity=grav, tanks=_tanks(tanks, pend), thrusters=thr, pendulums=pend,
-        pressure=pressure_params(**_tank_gas(tanks), **perf), mass_model=MASS_MODELS[sim.mass_model],
-        at=layout.offsets())
+        pressure=pressure_params(**_tank_gas(tanks), **perf),
+        mass_model=MASS_MODELS[sim.mass_model], at=layout.offsets())
 
     initial = scenario.initial
     r0, v0 = _initial_translation(initial, grav.mu)

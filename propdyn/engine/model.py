@@ -14,9 +14,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from propdyn.engine.effectors import hub, pendulums, pointing, tanks, thrusters
+from propdyn.engine.effectors import hub, pendulums, pointing, pressurisation, tanks, thrusters
 from propdyn.engine.effectors.contract import (
-    MassProps, Momenta, System, new_mass_props, new_momenta, new_system,
+    Flows, MassProps, Momenta, System, new_mass_props, new_momenta, new_system,
 )
 from propdyn.engine.effectors.gravity import (  # noqa: F401 - re-exported
     GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, GravityParams,
@@ -24,12 +24,11 @@ from propdyn.engine.effectors.gravity import (  # noqa: F401 - re-exported
 from propdyn.engine.effectors.hub import HubParams
 from propdyn.engine.effectors.pendulums import PendulumData, PendulumParams
 from propdyn.engine.effectors.pressurisation import GasData, PressureParams
-from propdyn.engine.effectors import pressurisation
 from propdyn.engine.effectors.pointing import (  # noqa: F401 - re-exported
     POINT_FIXED, POINT_FREE, POINT_VELOCITY,
 )
 from propdyn.engine.effectors.tanks import TankData, TankParams
-from propdyn.engine.effectors.thrusters import Flows, ThrusterParams
+from propdyn.engine.effectors.thrusters import ThrusterParams
 from propdyn.engine.formulas import G0  # noqa: F401 - re-exported
 from propdyn.engine.layout import Layout, Offsets
 

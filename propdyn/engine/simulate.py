@@ -121,7 +121,8 @@ class _Run:
 
     def tank_event(self, x: np.ndarray, t: float, tank: int, kind: int) -> None:
         """At a tank event: its mass set exactly to the corner (0, or the lock-up mass)."""
-        x[self.model.layout.tanks.start + tank] = corner_mass(self.model.kernel.pressure, tank, kind)
+        x[self.model.layout.tanks.start + tank] = corner_mass(self.model.kernel.pressure, tank,
+                                                              kind)
         name = self.model.tank_names[tank]
         if kind == EVENT_EMPTY:  # its thrusters lose that feed
             self.empty[tank] = True

@@ -6,8 +6,8 @@ per-evaluation data (`GasData`, the workspace's `gas`) are kept apart from the t
 thrusters' own, so that the calls of the other roles carry none of their arrays. The tank's
 gas is algebraic in its propellant mass (no state of its own): `fill_gas` fills each tank's
 pressure, temperature and their mass derivatives into GasData; `full_throttle` gives a
-thruster's full-throttle flow F / (Isp g0) and exhaust
-speed Isp g0 at its feed pressure, with their pressure and temperature derivatives.
+thruster's full-throttle flow F / (Isp g0) and exhaust speed Isp g0 at its feed pressure,
+with their pressure and temperature derivatives.
 
 Feed of a thruster fed by several tanks through [A] (column j, empty tanks' rows zeroed):
     p_j = sum_i A_ij p_i / sum_i A_ij,   T_j = sum_i A_ij T_i / sum_i A_ij
@@ -37,8 +37,6 @@ from propdyn.engine.pressure_formulas import (  # noqa: F401 - the codes are sta
     REGULATED, REGULATED_THEN_BLOWDOWN,
 )
 from propdyn.engine.schedule import first_empty_time
-
-
 
 # columns of PressureParams.gas beyond pressure_formulas.GAS_PARAMETERS, of .perf_codes and
 # of .perf (few arrays: each array a compiled call passes costs, contract.py)
@@ -71,9 +69,9 @@ def pressure_params(gas_model, gas, lockup_mass, perf_model, table, table_n, ext
     gas = np.asarray(gas, dtype=float)
     n_tank, n_thr = gas.shape[0], len(perf_model)
     table = np.asarray(table, dtype=float)  # (n_thr, 3, k)
+    poly = np.asarray(poly, dtype=float).reshape(n_thr, 2 * pf.N_GMAT_COEFFICIENTS)
     perf = np.concatenate([np.asarray(t_ref, dtype=float).reshape(n_thr, 1),
-                           np.asarray(orifice, dtype=float).reshape(n_thr, 3),
-                           np.asarray(poly, dtype=float).reshape(n_thr, 2 * pf.N_GMAT_COEFFICIENTS),
+                           np.asarray(orifice, dtype=float).reshape(n_thr, 3), poly,
                            table.reshape(n_thr, 3 * table.shape[-1])], axis=1)
     codes = np.stack([np.asarray(perf_model), np.asarray(table_n),
                       np.asarray(extrapolate)], axis=1).astype(np.int64).reshape(n_thr, 3)

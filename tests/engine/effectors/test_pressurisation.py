@@ -279,3 +279,31 @@ def test_lockup_instant():
                                               np.zeros(1, dtype=bool), 1e5)
     assert (who_c, kind_c) == (0, pr.EVENT_LOCKUP)
     assert tau_c == pytest.approx((30.0 - m_lock) / Q, rel=1e-13)
+
+
+def test_pressure_params_give_back_every_named_part():
+    """PressureParams packs the named parts into few arrays (each array a compiled call
+    passes costs): every part comes back from its place, per tank and per nozzle."""
+    rng = np.random.default_rng(7)
+    k = 4
+    parts = dict(gas_model=[pf.BLOWDOWN, pf.REGULATED_THEN_BLOWDOWN],
+                 gas=rng.random((2, len(pf.GAS_PARAMETERS))), lockup_mass=[-1.0, 12.5],
+                 perf_model=[pf.PERF_CONSTANT, pf.PERF_TABLE, pf.PERF_POLYNOMIAL],
+                 table=rng.random((3, 3, k)), table_n=[0, 4, 2],
+                 extrapolate=[False, True, False], poly=rng.random((3, 2, 16)),
+                 t_ref=[20.0, 25.0, 30.0], orifice=rng.random((3, 3)))
+    ps = pr.pressure_params(**parts)
+    for i in range(2):
+        assert ps.gas_model[i] == parts["gas_model"][i]
+        np.testing.assert_array_equal(ps.gas[i, :pr.GAS_LOCKUP], parts["gas"][i])
+        assert ps.gas[i, pr.GAS_LOCKUP] == parts["lockup_mass"][i]
+        assert pr.corner_mass(ps, i, pr.EVENT_LOCKUP) == parts["lockup_mass"][i]
+    for j in range(3):
+        np.testing.assert_array_equal(np.stack(pr.table_of(ps, j)), parts["table"][j])
+        row = ps.perf[j]
+        np.testing.assert_array_equal(row[pr.P_THRUST_POLY:pr.P_ISP_POLY], parts["poly"][j, 0])
+        np.testing.assert_array_equal(row[pr.P_ISP_POLY:pr.P_TABLE], parts["poly"][j, 1])
+        assert row[pr.P_T_REF] == parts["t_ref"][j]
+        np.testing.assert_array_equal(row[pr.P_ORIFICE:pr.P_ORIFICE + 3], parts["orifice"][j])
+        assert list(ps.perf_codes[j]) == [parts["perf_model"][j], parts["table_n"][j],
+                                          int(parts["extrapolate"][j])]
