@@ -34,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from propdyn.engine.dynamics import dynamics
 from propdyn.engine.stepping import dop853_coefficients as _dop  # scipy's tables, copied
 from propdyn.engine.stepping.events import NO_EVENT, locate, status_of, suspect
 from propdyn.engine.stepping.segment import (
@@ -85,67 +86,95 @@ def initial_step(t0, y0, f0, t_bound, max_step, rtol, atol, m, seg, counters):
 
 
 @njit(cache=True, inline="always")
-def _dense_coefficients(K, t_old, y_old, y_new, f_new, h, m, seg, counters):
+def _stage_point(t, y, h, K, s, ys):
+    """ys = y + h sum_j A[s, j] K[j]: the point of stage s (in place, no temporaries)."""
+    n = y.size
+    for i in range(n):
+        ys[i] = 0.0
+    for j in range(s):
+        a = A_[s, j]
+        if a != 0.0:
+            for i in range(n):
+                ys[i] += a * K[j, i]
+    for i in range(n):
+        ys[i] = y[i] + h * ys[i]
+
+
+@njit(cache=True, inline="always")
+def _dense_coefficients(K, t_old, y_old, y_new, f_new, h, m, seg, ys, counters):
     """The 3 extra stages and the interpolant of scipy's Dop853DenseOutput."""
     n = y_old.size
+    no_out = np.empty(0)
     for s in range(N_STAGES + 1, N_STAGES_EXTENDED):
-        dy = np.zeros(n)
-        for j in range(s):
-            if A_[s, j] != 0.0:
-                dy += A_[s, j] * K[j]
-        K[s] = derivative(t_old + C_[s] * h, y_old + h * dy, m, seg, np.empty(0))
+        _stage_point(t_old, y_old, h, K, s, ys)
+        dynamics(t_old + C_[s] * h, ys, m, seg, K[s], no_out, np.bool_(False))
         counters[0] += 1
     F = np.empty((INTERPOLATOR_POWER, n))
-    delta_y = y_new - y_old
-    F[0] = delta_y
-    F[1] = h * K[0] - delta_y
-    F[2] = 2.0 * delta_y - h * (f_new + K[0])
-    for i in range(INTERPOLATOR_POWER - 3):
-        acc = np.zeros(n)
+    for i in range(n):
+        delta_y = y_new[i] - y_old[i]
+        F[0, i] = delta_y
+        F[1, i] = h * K[0, i] - delta_y
+        F[2, i] = 2.0 * delta_y - h * (f_new[i] + K[0, i])
+    for r in range(INTERPOLATOR_POWER - 3):
+        for i in range(n):
+            F[3 + r, i] = 0.0
         for j in range(N_STAGES_EXTENDED):
-            if D_[i, j] != 0.0:
-                acc += D_[i, j] * K[j]
-        F[3 + i] = h * acc
+            d = D_[r, j]
+            if d != 0.0:
+                for i in range(n):
+                    F[3 + r, i] += d * K[j, i]
+        for i in range(n):
+            F[3 + r, i] *= h
     return F
 
 
 @njit(cache=True, inline="always")
-def _rk_step(t, y, f, h, K, m, seg, counters):
-    """One DOP853 attempt: fills K[0:13], returns y_new, f_new (scipy's rk_step)."""
+def _rk_step(t, y, f, h, K, ys, y_new, f_new, m, seg, counters):
+    """One DOP853 attempt (scipy's rk_step): fills K[0:13], y_new and f_new in place. The
+    stages are evaluated straight into the rows of K, without temporaries: one allocation
+    per stage term cost about a tenth of a step's 12 evaluations."""
     n = y.size
-    K[0] = f
+    no_out = np.empty(0)
+    for i in range(n):
+        K[0, i] = f[i]
     for s in range(1, N_STAGES):
-        dy = np.zeros(n)
-        for j in range(s):
-            if A_[s, j] != 0.0:
-                dy += A_[s, j] * K[j]
-        K[s] = derivative(t + C_[s] * h, y + h * dy, m, seg, np.empty(0))
-    acc = np.zeros(n)
+        _stage_point(t, y, h, K, s, ys)
+        dynamics(t + C_[s] * h, ys, m, seg, K[s], no_out, np.bool_(False))
+    for i in range(n):
+        y_new[i] = 0.0
     for j in range(N_STAGES):
-        if B_[j] != 0.0:
-            acc += B_[j] * K[j]
-    y_new = y + h * acc
-    f_new = derivative(t + h, y_new, m, seg, np.empty(0))
-    K[N_STAGES] = f_new
+        b = B_[j]
+        if b != 0.0:
+            for i in range(n):
+                y_new[i] += b * K[j, i]
+    for i in range(n):
+        y_new[i] = y[i] + h * y_new[i]
+    dynamics(t + h, y_new, m, seg, f_new, no_out, np.bool_(False))
+    for i in range(n):
+        K[N_STAGES, i] = f_new[i]
     counters[0] += N_STAGES
-    return y_new, f_new
 
 
 @njit(cache=True)
-def _error_norm(K, h, scale, n):
-    """DOP853's error norm over the first n components: the dynamic states. The exhaust
-    bookkeeping after them is a pure quadrature (nothing depends on it) whose integrand is
-    resolved by the same steps; its round-off (r_B x v_exit, of orbital size) measured
-    against atol would otherwise make the step control crawl."""
-    err5 = np.zeros(n)
-    err3 = np.zeros(n)
-    for j in range(N_STAGES + 1):
-        err5 += E5_[j] * K[j, :n]
-        err3 += E3_[j] * K[j, :n]
-    err5 /= scale[:n]
-    err3 /= scale[:n]
-    e5 = np.sum(err5 * err5)
-    e3 = np.sum(err3 * err3)
+def _error_norm(K, h, y, y_new, rtol, atol, n):
+    """DOP853's error norm over the first n components (the dynamic states), each scaled
+    by atol + rtol max(|y|, |y_new|). The exhaust bookkeeping after them is a pure
+    quadrature (nothing depends on it) whose integrand is resolved by the same steps; its
+    round-off (r_B x v_exit, of orbital size) measured against atol would otherwise make
+    the step control crawl."""
+    e5 = 0.0
+    e3 = 0.0
+    for i in range(n):
+        err5 = 0.0
+        err3 = 0.0
+        for j in range(N_STAGES + 1):
+            err5 += E5_[j] * K[j, i]
+            err3 += E3_[j] * K[j, i]
+        scale = atol + max(abs(y[i]), abs(y_new[i])) * rtol
+        err5 /= scale
+        err3 /= scale
+        e5 += err5 * err5
+        e3 += err3 * err3
     if e5 == 0.0 and e3 == 0.0:
         return 0.0
     return abs(h) * e5 / np.sqrt((e5 + 0.01 * e3) * n)
@@ -166,7 +195,12 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
         counters[0] += 1
     if h_abs <= 0.0:
         h_abs = initial_step(t, y, f, t_end, max_step, rtol, atol, m, seg, counters)
+    # the work arrays of the whole segment: the stages, a stage's point, and the two ends
+    # of a step (swapped on acceptance; the caller's y and f are never written)
     K = np.empty((N_STAGES_EXTENDED, y.size))
+    ys = np.empty(y.size)
+    y, f = y.copy(), f.copy()
+    y_new, f_new = np.empty(y.size), np.empty(y.size)
     while t < t_end:
         if max_evals > 0 and counters[0] - evals0 >= max_evals:
             return PAUSED, t, y, f, h_abs, k, n_rows
@@ -191,9 +225,8 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
                 t_new = t_bound
             h = t_new - t
             h_abs = abs(h)
-            y_new, f_new = _rk_step(t, y, f, h, K, m, seg, counters)
-            scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
-            err = _error_norm(K, h, scale, m.at.i_exh)
+            _rk_step(t, y, f, h, K, ys, y_new, f_new, m, seg, counters)
+            err = _error_norm(K, h, y, y_new, rtol, atol, m.at.i_exh)
             if not np.isfinite(err):
                 return NOT_FINITE, t, y, f, h_abs, k, n_rows
             if err < 1.0:
@@ -210,26 +243,28 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
         t_event = np.inf  # an event inside the step ends the run there (events.py)
         kind = suspect(y, y_new, m, seg)
         if kind != NO_EVENT:
-            F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, counters)
+            F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, ys, counters)
             t_event = locate(kind, F, t, h, y, m)
         t_last = min(t_new, t_event)
         # samples inside (t, t_last]
         if k < samples.size and samples[k] <= t_last:
             if F.size == 0 and samples[k] < t_new:
-                F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, counters)
+                F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, ys, counters)
             while k < samples.size and samples[k] <= t_last:
                 ts = samples[k]
-                ys = y_new if ts == t_new else dense_eval(F, t, h, y, ts)
-                sample_row(ts, ys, m, seg, buffer[n_rows])
+                y_s = y_new if ts == t_new else dense_eval(F, t, h, y, ts)
+                sample_row(ts, y_s, m, seg, buffer[n_rows])
                 sample_times[n_rows] = ts
                 n_rows += 1
                 k += 1
         if t_event < np.inf:
             y_event = y_new if t_event == t_new else dense_eval(F, t, h, y, t_event)
             return status_of(kind), t_event, y_event, np.empty(0), h_abs, k, n_rows
-        t, y, f = t_new, y_new, f_new
+        t = t_new
+        y, y_new = y_new, y
+        f, f_new = f_new, f
         if apply_coordinate_switches(y, m, seg, switch_limit, counters):
-            f = derivative(t, y, m, seg, np.empty(0))
+            dynamics(t, y, m, seg, f, np.empty(0), np.bool_(False))
             counters[0] += 1
         if t_bound < t_end and t >= t_bound:
             return BUFFER_FULL, t, y, f, h_abs, k, n_rows
