@@ -4,7 +4,8 @@
 open-loop discontinuity (a burn corner, a valve switch, the end of the run): everything in
 between happens in nopython mode --
 - at each tick t_k = k * period: B's acceleration if the reference needs it (with the
-  commands held before the tick), the tick (gnc/compiled_tick.tick: reference, tracking
+  commands held before the tick), the controlled thrusters' full-throttle thrusts at the
+  present feed pressure if the mapping uses them (control.mapping_thrust), the tick (gnc/compiled_tick.tick: reference, tracking
   errors, MRP feedback, force mapping, held throttle targets, saturation count);
 - the segments between ticks and ramp corners (t_k + ramp_time): the open-loop throttles of
   `base` continued, plus the held controlled throttles (compiled_tick.segment_throttles);
@@ -28,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from propdyn.engine.effectors.hub import O, X
+from propdyn.engine.effectors.thrusters import full_thrusts
 from propdyn.engine.gnc.compiled_tick import (
     N_SPELLS, N_TICKS, SPELL_CAPACITY, TICK_UNDEFINED, ideal_torque, needs_acceleration,
     segment_throttles, tick,
@@ -106,6 +108,15 @@ def time_to_first_empty(seg, x, m, empty, horizon):
 
 
 @njit(cache=True)
+def read_thrusts(x, m, base, law, fsw):
+    """Before a tick with control.mapping_thrust = "feed_pressure": the full-throttle
+    thrusts of the controlled thrusters at the present feed pressure, for the mapping."""
+    if law.feed_pressure:
+        full_thrusts(x, m.thrusters, m.pressure, m.at, base.A, base.work.gas, law.thrusters,
+                     fsw.max_thrust)
+
+
+@njit(cache=True)
 def _tick_pending(t, grid, fsw):
     i = fsw.counts[N_TICKS]
     return i < grid.n_ticks and i * grid.period <= t
@@ -147,6 +158,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
                 before = segment_between(t, t_next, base, law, busy, fsw)
                 a_N = rhs(t, x, m, before)[X.v_BN_N:X.v_BN_N + 3]
                 counters[0] += 1
+            read_thrusts(x, m, base, law, fsw)
             if tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
                     x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law,
                     pointings, busy, fsw) == TICK_UNDEFINED:
@@ -306,6 +318,7 @@ class ClosedLoop:
                 if needs_acceleration(t, law, self.pointings):
                     before = segment_between(t, t_next, base, law, self.busy, fsw)
                     a_N = rhs(t, x, k, before)[X.v_BN_N:X.v_BN_N + 3]
+                read_thrusts(x, k, base, law, fsw)
                 if tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
                         x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law,
                         self.pointings, self.busy, fsw) == TICK_UNDEFINED:

@@ -820,6 +820,9 @@ class Control(StrictModel):
     saturation: Literal["scale", "torque_priority"] = Field(
         "scale", description="a thrust over its maximum: scale the whole thrust vector down, "
         "or the thrusts within the limits closest to the torque (torque_priority)")
+    mapping_thrust: Literal["rated", "feed_pressure"] = Field(
+        "rated", description="the full-throttle thrust the mapping assumes: each thruster's "
+        "rated `thrust`, or its thrust at the present feed pressure (read at each tick)")
 
     @model_validator(mode="after")
     def _reference_fields(self) -> Control:

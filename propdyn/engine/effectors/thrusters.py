@@ -23,7 +23,7 @@ from propdyn.engine.effectors.contract import C, CDOT, FLOW_ROWS, MU, MUDOT, NU,
 from propdyn.engine.effectors.hub import X as HUB
 from propdyn.engine.effectors.pressurisation import (
     D_C_P, D_C_T, D_Q_P, D_Q_T, G_DP_DM, G_DT_DM, G_MDOT, G_P, G_T, PC_MODEL, PERF_CONSTANT,
-    feed, full_throttle,
+    feed, fill_gas, full_throttle,
 )
 from propdyn.engine.formulas import G0
 from propdyn.engine.layout import Field, Kind, field_offsets
@@ -92,6 +92,25 @@ def state(t, thr, ps, t0, thr_a, thr_b, A, fl, gd):
         fl.F[j, 0], fl.F[j, 1], fl.F[j, 2] = 0.0, 0.0, 0.0
     if thr.pressure_fed:
         pressure_fed_flows(t, thr, ps, t0, thr_a, thr_b, A, fl, gd)
+
+
+@njit(cache=True)
+def full_thrusts(x, thr, ps, at, A, gd, idx, out):
+    """out[k]: the thrust thruster idx[k] gives at full throttle now, c_j Q_j sum_i A_ij
+    (eqs. 27, 58: `state` at throttle 1), at its present feed pressure (the tanks' gas from
+    their masses in x, written into gd), or rated when its performance is constant; 0 when
+    none of its tanks is live."""
+    fill_gas(x, ps, at, gd)
+    for k in range(idx.size):
+        j = idx[k]
+        s, p, T = feed(A, j, gd.tank[G_P], gd.tank[G_T])
+        if s == 0.0:
+            out[k] = 0.0
+        elif ps.perf_codes[j, PC_MODEL] == PERF_CONSTANT:
+            out[k] = thr.max_flow[j] * thr.exhaust_speed[j] * s
+        else:
+            Q, _, _, c, _, _ = full_throttle(thr, ps, j, p, T)
+            out[k] = c * Q * s
 
 
 @njit(cache=True)

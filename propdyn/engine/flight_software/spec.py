@@ -114,6 +114,7 @@ class ControlLaw:
     ramp_time: np.ndarray  # (n_ctrl,) [s], 0 for impulsive thrusters
     mapping: ThrusterForceMapping | None  # None: ideal torque
     saturation: str = "scale"  # control.saturation: "scale" or "torque_priority"
+    mapping_thrust: str = "rated"  # control.mapping_thrust: "rated" or "feed_pressure"
 
 
 @dataclass(frozen=True)
@@ -179,7 +180,7 @@ def _control_law(control, kernel, names, ramp_times, r_CB_B0, source) -> Control
         reference=control.reference, sigma_RN=np.asarray(control.sigma_RN, dtype=float),
         omega_RN_N=omega, thrusters=idx, max_thrust=max_thrust,
         ramp_time=np.asarray(ramp_times, dtype=float)[idx], mapping=mapping,
-        saturation=control.saturation)
+        saturation=control.saturation, mapping_thrust=control.mapping_thrust)
 
 
 def _check_torque_axes(r, g, names, source) -> None:

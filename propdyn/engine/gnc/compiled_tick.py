@@ -87,6 +87,9 @@ class Law(NamedTuple):
     max_thrust: np.ndarray  # (n_ctrl,) [N]
     ramp_time: np.ndarray  # (n_ctrl,) [s], 0: impulsive
     mode: int  # compiled_mapping.SATURATE_SCALE or TORQUE_PRIORITY
+    # control.mapping_thrust = "feed_pressure": the loop sets state.max_thrust before each
+    # tick to the full-throttle thrusts at the present feed pressure (else the rated ones)
+    feed_pressure: bool = False
 
 
 class Pointings(NamedTuple):
@@ -119,6 +122,7 @@ class FswState(NamedTuple):
     last_tick: np.ndarray  # (1,) instant of the last tick run
     spell_time: np.ndarray  # (SPELL_CAPACITY, 2) start, end (NaN: still open) of each spell
     spell_info: np.ndarray  # (SPELL_CAPACITY, 2) int64: ticks in it, LIMIT_* mask
+    max_thrust: np.ndarray  # (n_ctrl,) [N] full-throttle thrusts the mapping assumes
 
 
 # ------------------------------------------------------------------------- held throttles
@@ -249,12 +253,16 @@ def _control(t, sigma_BN, omega_BN_B, sigma_RN, omega_RN_N, law, busy, state):
     if np.any(available != state.plan_mask):
         state.plan_mask[:] = available
         plan_unit_thrusts(law.D, law.G, available, state.unit_thrust, state.feasible)
-    over = map_torque(u, law.D, law.G, law.max_thrust, available, state.unit_thrust,
+    thrust = state.max_thrust  # rated, or at the present feed pressure (Law.feed_pressure)
+    over = map_torque(u, law.D, law.G, thrust, available, state.unit_thrust,
                       state.feasible, law.mode, state.F)[1]
     if over:
         limits |= LIMIT_THRUST
     row[9:12] = law.D @ state.F
-    target = np.minimum(np.maximum(state.F / law.max_thrust, 0.0), 1.0)
+    target = np.zeros(n)
+    for k in range(n):  # throttle F / thrust (a thruster whose feed is empty gives nothing)
+        if thrust[k] > 0.0:
+            target[k] = min(max(state.F[k] / thrust[k], 0.0), 1.0)
     retarget(state, law.ramp_time, t, target)
     return limits
 
@@ -358,7 +366,8 @@ def from_spec(spec, mode: int = SATURATE_SCALE):
                     REFERENCE_CODES[law.reference], np.asarray(law.sigma_RN, float).copy(),
                     axis, rate, np.asarray(law.thrusters, np.int64).copy(), D, G,
                     np.asarray(law.max_thrust, float).copy(),
-                    np.asarray(law.ramp_time, float).copy(), int(mode))
+                    np.asarray(law.ramp_time, float).copy(), int(mode),
+                    law.mapping_thrust == "feed_pressure")
     pts = spec.pointings
     pointings = Pointings(
         np.array([p.start for p in pts], float), np.array([p.stop for p in pts], float),
@@ -378,7 +387,8 @@ def new_state(law: Law) -> FswState:
     state = FswState(np.zeros(1), np.zeros(n), np.zeros(n), np.ones(n, np.bool_),
                      np.zeros((3, 2, n)), np.zeros((3, 2), np.bool_), np.zeros(n),
                      np.zeros(ROW_SIZE), np.zeros(3, np.int64), np.zeros(1),
-                     np.zeros((SPELL_CAPACITY, 2)), np.zeros((SPELL_CAPACITY, 2), np.int64))
+                     np.zeros((SPELL_CAPACITY, 2)), np.zeros((SPELL_CAPACITY, 2), np.int64),
+                     np.asarray(law.max_thrust, float).copy())
     if n:
         plan_unit_thrusts(law.D, law.G, state.plan_mask, state.unit_thrust, state.feasible)
     return state

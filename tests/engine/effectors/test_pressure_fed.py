@@ -16,7 +16,9 @@ from propdyn.engine import pressure_formulas as pf
 from propdyn.engine.effectors.contract import C, CDOT, MU, MUDOT, NU
 from propdyn.engine.effectors.tanks import TK_MDDOT, TK_MDOT
 from propdyn.engine.formulas import G0
-from tests.engine.builders import CLOSED_PAIRS, build, closed_system_drift, free_space, run
+from tests.engine.builders import (
+    CLOSED_PAIRS, build, closed_system_drift, free_space, run, unit,
+)
 
 V, RHO, M0, P0, F0, ISP = 0.040, 1000.0, 30.0, 2.4e6, 100.0, 220.0
 VG0 = V - M0 / RHO
@@ -228,3 +230,56 @@ def test_closed_loop_path_matches_the_closed_form():
     firing = m > 0.0
     assert np.max(np.abs(closed_form_residual(m[firing], t[firing]))) < 1e-9
     assert empty_time(r) == pytest.approx(T_EMPTY, rel=5e-9)  # (9 digits in the event)
+
+
+def _acs_on_the_blowdown_tank(mapping_thrust):
+    """The blow-down craft without its main burn: 8 ACS thrusters (pure couples about every
+    axis) on the same tank, thrust proportional to pressure, de-tumbling under MRP feedback;
+    impulsive, sampled at the ticks (a sample at a tick is taken after it). The tank is
+    nearly full (0.5 l of gas), so the little the ACS spends lowers its pressure visibly."""
+    doc = blowdown_craft(duration=120.0, spin=(0.1, -0.08, 0.06), burns=())
+    doc["simulation"]["output_interval"] = 0.5
+    doc["tank"][0]["mass"] = 39.5
+    c2 = 20.0 / (P0 / 1e3)  # 20 N at 2.4 MPa (GMAT's kPa)
+    acs = []
+    for k, (x, y, z, ex, ey) in enumerate([(1, 1, 1, 1, -1), (1, 1, -1, -1, 1),
+                                          (1, -1, 1, -1, -1), (1, -1, -1, 1, 1),
+                                          (-1, 1, 1, 1, 1), (-1, 1, -1, -1, -1),
+                                          (-1, -1, 1, -1, 1), (-1, -1, -1, 1, -1)]):
+        acs.append({"name": f"acs{k + 1}", "r_NB_B": [0.5 * x, 0.5 * y, 0.6 * z],
+                    "exhaust_B": unit([ex, ey, 0.0]), "thrust": 20.0, "isp": ISP,
+                    "exit_radius": 0.005, "feed": {"main": 1.0},
+                    "performance": {"model": "polynomial", "thrust_coefficients": [0.0, c2],
+                                    "isp_coefficients": [ISP]}})
+    doc["thruster"] = acs
+    doc["control"] = {"period": 0.5, "K": 2.0, "P": 20.0, "reference": "inertial",
+                      "thrusters": [a["name"] for a in acs], "mapping_thrust": mapping_thrust}
+    return doc
+
+
+@pytest.mark.parametrize("mapping_thrust, integrator", [
+    ("rated", "dop853"), ("feed_pressure", "dop853"), ("feed_pressure", "rk45")])
+def test_mapping_with_the_thrust_at_the_present_feed_pressure(mapping_thrust, integrator):
+    """control.mapping_thrust: with "feed_pressure" the thrusters deliver the torque the
+    mapping commanded (control/torque_mapped_B = D F, F the thrusts it solved for); with
+    "rated" each gives the command scaled by F(p) / F_rated = p / P0 (it throttles as if
+    at its rated thrust), so the delivered torque falls short by that ratio."""
+    from propdyn.engine.compile import compile_model
+    from propdyn.engine.simulate import simulate
+    doc = _acs_on_the_blowdown_tank(mapping_thrust)
+    doc["simulation"]["integrator"] = integrator  # rk45: scipy's stepper, ticked from Python
+    model = compile_model(build(doc))
+    D = model.flight_software.law.mapping.D
+    r = simulate(model)
+    thrusts = np.column_stack([r[f"thruster/acs{k}/thrust"] for k in range(1, 9)])
+    delivered = thrusts @ D.T
+    commanded = r["control/torque_mapped_B"]
+    p = r["tank/main/pressure"]
+    # the samples at ticks (the run's end is none: ticks are t_k < duration)
+    ticks = np.isclose(r.time / 0.5, np.round(r.time / 0.5), rtol=0, atol=1e-9) & (r.time < 120.0)
+    big = ticks & (np.linalg.norm(commanded, axis=1) > 1e-3)
+    assert np.count_nonzero(big) > 50 and p[-1] < 0.98 * P0  # pressure fell: a visible gap
+    ratio = 1.0 if mapping_thrust == "feed_pressure" else (p / P0)[:, None]
+    np.testing.assert_allclose(delivered[big], (ratio * commanded)[big], rtol=1e-9,
+                               atol=1e-12 * np.max(np.abs(commanded)))
+    assert r.summary["propellant_used_control_thrusters"] > 0.05  # the ACS drained the tank
