@@ -158,7 +158,8 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
                 before = segment_between(t, t_next, base, law, busy, fsw)
                 a_N = rhs(t, x, m, before)[X.v_BN_N:X.v_BN_N + 3]
                 counters[0] += 1
-            read_thrusts(x, m, base, law, fsw)
+            if law.feed_pressure:
+                read_thrusts(x, m, base, law, fsw)
             if tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
                     x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law,
                     pointings, busy, fsw) == TICK_UNDEFINED:

@@ -213,7 +213,8 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
             t, x = _advance(run, seg, t, x, t_stop, writer)
             run.t = t
             shadow_if_long(x)  # changes of coordinates, not of physics (eqs. 66; 73-74)
-            run.frame_switches += switch_frames(x, k, seg, PENDULUM_SWITCH_LIMIT)
+            run.frame_switches += switch_frames(x, k.pendulums.n, k.at.i_pend, k.pendulums.length,
+                                             seg.pend_P_B, PENDULUM_SWITCH_LIMIT)
             run.pend_P_B[:] = seg.pend_P_B
             run.reached(t)
             if run.impact is not None:
@@ -309,7 +310,8 @@ def _scipy_step(run: _Run):
     def step(seg, t0, x, t1, on_sample):
         t, x = _advance_scipy(run, seg, t0, x, t1, on_sample)
         shadow_if_long(x)
-        run.frame_switches += switch_frames(x, k, seg, PENDULUM_SWITCH_LIMIT)
+        run.frame_switches += switch_frames(x, k.pendulums.n, k.at.i_pend, k.pendulums.length,
+                                             seg.pend_P_B, PENDULUM_SWITCH_LIMIT)
         return t, x
     return step
 

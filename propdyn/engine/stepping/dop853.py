@@ -241,10 +241,10 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
         counters[1] += 1
         F = np.empty((0, 0))
         t_event = np.inf  # an event inside the step ends the run there (events.py)
-        kind = suspect(y, y_new, m, seg)
+        kind = suspect(y, y_new, m.gravity.surface, seg.point_mode)
         if kind != NO_EVENT:
             F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, ys, counters)
-            t_event = locate(kind, F, t, h, y, m)
+            t_event = locate(kind, F, t, h, y, m.gravity.surface)
         t_last = min(t_new, t_event)
         # samples inside (t, t_last]
         if k < samples.size and samples[k] <= t_last:

@@ -29,35 +29,39 @@ _GOLDEN = 0.3819660112501051  # 2 - the golden ratio
 
 
 @njit(cache=True)
-def event_value(kind, y, m):
-    """g(y): |r_BN_N| - surface radius, or |v_BN_N| - VELOCITY_FLOOR."""
+def event_value(kind, y, surface):
+    """g(y): |r_BN_N| - surface (m.gravity.surface, the body's radius), or
+    |v_BN_N| - VELOCITY_FLOOR."""
     o = X.r_BN_N if kind == SURFACE else X.v_BN_N
     w = y[o:o + 3]
     g = np.sqrt(w @ w)
-    return g - m.gravity.surface if kind == SURFACE else g - VELOCITY_FLOOR
+    return g - surface if kind == SURFACE else g - VELOCITY_FLOOR
 
 
 @njit(cache=True)
-def suspect(y_old, y_new, m, seg):
-    """The event g may have reached inside the step (y_old -> y_new), else NO_EVENT."""
-    if m.gravity.surface > 0.0:
+def suspect(y_old, y_new, surface, point_mode):
+    """The event g may have reached inside the step (y_old -> y_new), else NO_EVENT.
+    `surface`: m.gravity.surface (0: no impact event); `point_mode`: seg.point_mode. (Two
+    scalars rather than the model and the segment: called after every step, and each array
+    a call passes costs a reference count.)"""
+    if surface > 0.0:
         r0, r1 = y_old[X.r_BN_N:X.r_BN_N + 3], y_new[X.r_BN_N:X.r_BN_N + 3]
         v0, v1 = y_old[X.v_BN_N:X.v_BN_N + 3], y_new[X.v_BN_N:X.v_BN_N + 3]
-        if event_value(SURFACE, y_new, m) <= 0.0 or (r0 @ v0 < 0.0 < r1 @ v1):
+        if event_value(SURFACE, y_new, surface) <= 0.0 or (r0 @ v0 < 0.0 < r1 @ v1):
             return SURFACE  # below at the end, or |r| has its minimum inside
-    if seg.point_mode == POINT_VELOCITY:
+    if point_mode == POINT_VELOCITY:
         v0, v1 = y_old[X.v_BN_N:X.v_BN_N + 3], y_new[X.v_BN_N:X.v_BN_N + 3]
         dv = v1 - v0
-        if event_value(VELOCITY, y_new, m) <= 0.0 or (v0 @ dv < 0.0 < v1 @ dv):
+        if event_value(VELOCITY, y_new, surface) <= 0.0 or (v0 @ dv < 0.0 < v1 @ dv):
             return VELOCITY  # below at the end, or |v| falls then rises along the chord
     return NO_EVENT
 
 
 @njit(cache=True)
-def locate(kind, F, t_old, h, y_old, m):
+def locate(kind, F, t_old, h, y_old, surface):
     """The first instant in (t_old, t_old + h] where g <= 0 on the interpolant, or inf."""
     a, b = t_old, t_old + h
-    g_b = event_value(kind, dense_eval(F, t_old, h, y_old, b), m)
+    g_b = event_value(kind, dense_eval(F, t_old, h, y_old, b), surface)
     if g_b > 0.0:  # the minimum inside: golden-section search for it
         lo, hi = a, b
         for _ in range(200):
@@ -65,19 +69,19 @@ def locate(kind, F, t_old, h, y_old, m):
                 break
             c = lo + _GOLDEN * (hi - lo)
             d = hi - _GOLDEN * (hi - lo)
-            if (event_value(kind, dense_eval(F, t_old, h, y_old, c), m)
-                    < event_value(kind, dense_eval(F, t_old, h, y_old, d), m)):
+            if (event_value(kind, dense_eval(F, t_old, h, y_old, c), surface)
+                    < event_value(kind, dense_eval(F, t_old, h, y_old, d), surface)):
                 hi = d
             else:
                 lo = c
         b = 0.5 * (lo + hi)
-        if event_value(kind, dense_eval(F, t_old, h, y_old, b), m) > 0.0:
+        if event_value(kind, dense_eval(F, t_old, h, y_old, b), surface) > 0.0:
             return np.inf  # passes by, above the threshold
     for _ in range(200):  # bisection: g(a) > 0 >= g(b)
         c = 0.5 * (a + b)
         if c <= a or c >= b:
             break
-        if event_value(kind, dense_eval(F, t_old, h, y_old, c), m) > 0.0:
+        if event_value(kind, dense_eval(F, t_old, h, y_old, c), surface) > 0.0:
             a = c
         else:
             b = c

@@ -65,13 +65,13 @@ def rk4_segment(t, y, t_end, step, m, seg, samples, k, buffer, n_rows, sample_ti
             counters[0] += 4
             counters[1] += 1
             t = stop if s == n_sub - 1 else t0 + (s + 1) * h
-            kind = suspect(y_old, y, m, seg)
+            kind = suspect(y_old, y, m.gravity.surface, seg.point_mode)
             if kind != NO_EVENT:
                 e = np.empty(0)
                 F = hermite(y_old, derivative(t_old, y_old, m, seg, e), y,
                             derivative(t, y, m, seg, e), t - t_old)
                 counters[0] += 2
-                t_event = locate(kind, F, t_old, t - t_old, y_old, m)
+                t_event = locate(kind, F, t_old, t - t_old, y_old, m.gravity.surface)
                 if t_event < np.inf:
                     if carry is not None:
                         carry[1] = 0.0

@@ -56,11 +56,11 @@ def advance_adaptive(
             raise RuntimeError(f"integrator failed at t = {stepper.t:.9g} s: {message}")
         steps += 1
         t_new = stepper.t
-        kind = suspect(y_old, stepper.y, model, seg)
+        kind = suspect(y_old, stepper.y, model.gravity.surface, seg.point_mode)
         if kind != NO_EVENT:
             h = t_new - t_old
             t_event = locate(kind, hermite(y_old, f_old, stepper.y, stepper.f, h), t_old, h,
-                             y_old, model)
+                             y_old, model.gravity.surface)
         dense = None
         if (k < len(sample_times) and sample_times[k] <= min(t_new, t_event)) or \
                 (t_event < t_new):

@@ -33,31 +33,36 @@ def short_attitude(row):
 
 
 @njit(cache=True)
-def switch_frames(y, m, seg, limit):
+def switch_frames(y, n_pend, i_pend, length, pend_P_B, limit):
     """Seed 002 eqs. 73-74: past |theta| = limit, re-base the pendulum frame on the rod
-    (written into seg.pend_P_B); l and l' are unchanged, the angles restart at 0. Returns
-    the number of switches."""
+    (written into pend_P_B, the segment's); l and l' are unchanged, the angles restart at
+    0. `n_pend`, `i_pend`, `length`: m.pendulums.n, m.at.i_pend, m.pendulums.length.
+    Returns the number of switches."""
     n = 0
-    for k in range(m.pendulums.n):
-        o = m.at.i_pend + Y.size * k
+    for k in range(n_pend):
+        o = i_pend + Y.size * k
         if abs(y[o + Y.theta]) > limit:
-            new_P, new_y4 = frame_switch(y[o:o + Y.size].copy(), m.pendulums.length[k],
-                                         seg.pend_P_B[k])
-            seg.pend_P_B[k] = new_P
+            new_P, new_y4 = frame_switch(y[o:o + Y.size].copy(), length[k], pend_P_B[k])
+            pend_P_B[k] = new_P
             y[o:o + Y.size] = new_y4
             n += 1
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def apply_coordinate_switches(y, m, seg, switch_limit, counters):
     """Both switches on y (in place), counted in counters[3] (MRP) and counters[4]
-    (pendulum frames); True when anything switched (the derivative at y is then stale)."""
+    (pendulum frames); True when anything switched (the derivative at y is then stale).
+    (Inlined into the steppers: it runs after every step, and passing the model and the
+    segment on would cost a reference count per array.)"""
     switched = False
     if shadow_if_long(y):  # eq. 66: same attitude, short set
         counters[3] += 1
         switched = True
-    n = switch_frames(y, m, seg, switch_limit)  # seed 002 eqs. 73-74
+    n = 0
+    if m.pendulums.n:  # seed 002 eqs. 73-74
+        n = switch_frames(y, m.pendulums.n, m.at.i_pend, m.pendulums.length, seg.pend_P_B,
+                          switch_limit)
     if n:
         counters[4] += n
         switched = True
