@@ -5,8 +5,9 @@ open-loop discontinuity (a burn corner, a valve switch, the end of the run): eve
 between happens in nopython mode --
 - at each tick t_k = k * period: B's acceleration if the reference needs it (with the
   commands held before the tick), the controlled thrusters' full-throttle thrusts at the
-  present feed pressure if the mapping uses them (control.mapping_thrust), the tick (gnc/compiled_tick.tick: reference, tracking
-  errors, MRP feedback, force mapping, held throttle targets, saturation count);
+  present feed pressure if the mapping uses them (control.mapping_thrust), the tick
+  (gnc/compiled_tick.tick: reference, tracking errors, MRP feedback, force mapping, held
+  throttle targets, saturation count);
 - the segments between ticks and ramp corners (t_k + ramp_time): the open-loop throttles of
   `base` continued, plus the held controlled throttles (compiled_tick.segment_throttles);
   each is integrated by the compiled DOP853 / RK4 loop, which restarts its stages at the
@@ -158,7 +159,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
                 before = segment_between(t, t_next, base, law, busy, fsw)
                 a_N = rhs(t, x, m, before)[X.v_BN_N:X.v_BN_N + 3]
                 counters[0] += 1
-            if law.feed_pressure:
+            if law.feed_pressure:  # (tested here too: the call alone passes model and segment)
                 read_thrusts(x, m, base, law, fsw)
             if tick(t, x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3], a_N,
                     x[X.sigma_BN:X.sigma_BN + 3], x[X.omega_BN_B:X.omega_BN_B + 3], law,

@@ -38,7 +38,7 @@ from propdyn.engine.stepping.segment import (
     Counters, outputs, rhs,
 )
 from propdyn.engine.stepping.switches import (
-    PENDULUM_SWITCH_LIMIT, needs_switch, shadow_if_long, switch_frames,
+    PENDULUM_SWITCH_LIMIT, needs_switch, shadow_if_long, switch_pendulum_frames,
 )
 
 __all__ = ["compile_model", "simulate", "run", "Segment"]
@@ -213,8 +213,7 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
             t, x = _advance(run, seg, t, x, t_stop, writer)
             run.t = t
             shadow_if_long(x)  # changes of coordinates, not of physics (eqs. 66; 73-74)
-            run.frame_switches += switch_frames(x, k.pendulums.n, k.at.i_pend, k.pendulums.length,
-                                             seg.pend_P_B, PENDULUM_SWITCH_LIMIT)
+            run.frame_switches += switch_pendulum_frames(x, k, seg)
             run.pend_P_B[:] = seg.pend_P_B
             run.reached(t)
             if run.impact is not None:
@@ -310,8 +309,7 @@ def _scipy_step(run: _Run):
     def step(seg, t0, x, t1, on_sample):
         t, x = _advance_scipy(run, seg, t0, x, t1, on_sample)
         shadow_if_long(x)
-        run.frame_switches += switch_frames(x, k.pendulums.n, k.at.i_pend, k.pendulums.length,
-                                             seg.pend_P_B, PENDULUM_SWITCH_LIMIT)
+        run.frame_switches += switch_pendulum_frames(x, k, seg)
         return t, x
     return step
 

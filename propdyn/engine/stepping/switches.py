@@ -69,6 +69,13 @@ def apply_coordinate_switches(y, m, seg, switch_limit, counters):
     return switched
 
 
+def switch_pendulum_frames(y: np.ndarray, m, seg) -> int:
+    """switch_frames for the model m and segment seg, from Python (simulate, at a
+    segment's end): the number of switches."""
+    return switch_frames(y, m.pendulums.n, m.at.i_pend, m.pendulums.length, seg.pend_P_B,
+                         PENDULUM_SWITCH_LIMIT)
+
+
 def needs_switch(y: np.ndarray, m) -> bool:
     """Whether y wants a change of coordinates (scipy's stepper stops for it)."""
     sigma = y[X.sigma_BN:X.sigma_BN + 3]

@@ -283,3 +283,27 @@ def test_mapping_with_the_thrust_at_the_present_feed_pressure(mapping_thrust, in
     np.testing.assert_allclose(delivered[big], (ratio * commanded)[big], rtol=1e-9,
                                atol=1e-12 * np.max(np.abs(commanded)))
     assert r.summary["propellant_used_control_thrusters"] > 0.05  # the ACS drained the tank
+
+
+@pytest.mark.parametrize("mapping_thrust", ["rated", "feed_pressure"])
+def test_mapping_once_the_feed_is_empty(mapping_thrust):
+    """The ACS tank runs dry while de-tumbling: from then on its thrusters give nothing.
+    With "feed_pressure" the mapping knows it (full-throttle thrust 0: it commands no
+    torque, throttles 0, nothing non-finite); with "rated" it keeps commanding torque that
+    does not come."""
+    doc = _acs_on_the_blowdown_tank(mapping_thrust)
+    doc["tank"][0]["mass"] = 0.02  # a few seconds of ACS firing
+    r = run(doc)
+    assert r.status == "complete"
+    [t_empty] = [float(re.match(r"t=(\S+) s", e).group(1)) for e in r.stats.events
+                 if "empty" in e]
+    assert 0.0 < t_empty < 100.0
+    after = r.time > t_empty + 0.5  # from the first tick after it
+    thrusts = np.column_stack([r[f"thruster/acs{k}/thrust"] for k in range(1, 9)])
+    assert np.all(thrusts[after] == 0.0)
+    commanded = np.linalg.norm(r["control/torque_mapped_B"][after], axis=1)
+    assert np.all(np.isfinite(commanded))
+    if mapping_thrust == "feed_pressure":
+        assert np.all(commanded == 0.0)
+    else:
+        assert np.all(commanded > 1e-3)  # still tumbling: torque asked, none delivered
