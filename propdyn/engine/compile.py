@@ -108,15 +108,20 @@ def _tank_gas(tanks) -> dict:
     return dict(gas_model=gas_model, gas=gas, lockup_mass=lockup.reshape(n))
 
 
-def _leak_nozzles(leaks, tanks) -> list[SimpleNamespace]:
+def _leak_nozzles(scenario) -> list[SimpleNamespace]:
     """Each [[leak]] as the nozzle that carries it (after the thrusters): its point and
     venting direction, its constant flow (rate, jet speed) or its orifice (Cd A, density,
     ambient pressure; pressurisation.full_throttle), a point exit (no [K] disc); isotropic:
-    no jet (exhaust speed 0), the mass leaves with the local velocity."""
-    by_name = {t.name: t for t in tanks}
+    no jet (exhaust speed 0), the mass leaves with the local velocity. A tank's leak is fed
+    by that tank alone; a line's by the thruster's feed (its valves follow, `_valves`), at
+    the same share-weighted feed pressure (the schema checked the line's one density)."""
+    by_name = {t.name: t for t in scenario.tank}
+    feeds = {t.name: t.feed for t in scenario.thruster}
     nozzles = []
-    for leak in leaks:
-        tank = by_name[leak.tank]
+    for leak in scenario.leak:
+        feed = {leak.tank: 1.0} if leak.line is None else dict(feeds[leak.line])
+        tank = (by_name[leak.tank] if leak.line is None
+                else scenario.feeding_tanks(leak.line)[0])
         directed = leak.direction_B is not None
         orifice = leak.model == "orifice"
         nozzles.append(SimpleNamespace(
@@ -128,8 +133,19 @@ def _leak_nozzles(leaks, tanks) -> list[SimpleNamespace]:
             orifice=((leak.discharge_coefficient * leak.area, tank.propellant_density(),
                       leak.ambient_pressure) if orifice else (0.0, 0.0, 0.0)),
             perf_code=pf.PERF_ORIFICE if orifice else pf.PERF_CONSTANT,
-            feed={leak.tank: 1.0}, start=float(leak.start)))
+            feed=feed, line=leak.line, start=float(leak.start)))
     return nozzles
+
+
+def _valves(scenario, thr_names, tank_names, leaks) -> list[ValveSwitch]:
+    """The [[valve]] switches, each followed by the lines that leak from its thruster."""
+    valves = []
+    for v in scenario.valve:
+        column = _mixing_column(v.feed, tank_names)
+        valves.append(ValveSwitch(float(v.time), thr_names.index(v.thruster), column))
+        valves += [ValveSwitch(float(v.time), thr_names.index(lk.name), column)
+                   for lk in leaks if lk.line == v.thruster]
+    return valves
 
 
 def _thrusters(thrusters, leaks=()) -> tuple[ThrusterParams, dict, np.ndarray]:
@@ -251,7 +267,7 @@ def _flight_software_extras(spec: FlightSoftwareSpec | None) -> dict:
 def compile_model(scenario, source: str | None = None) -> CompiledModel:
     """`source` names the file in errors found here (default: the scenario's name)."""
     tanks, thrusters, pendulums = scenario.tank, scenario.thruster, scenario.pendulum
-    leaks = _leak_nozzles(scenario.leak, tanks)  # carried as nozzles after the thrusters
+    leaks = _leak_nozzles(scenario)  # carried as nozzles after the thrusters
     tank_names = [t.name for t in tanks]
     thr_names = [t.name for t in thrusters] + [lk.name for lk in leaks]
     layout = StateLayout(tank_names, [p.name for p in pendulums], thr_names)
@@ -285,8 +301,7 @@ def compile_model(scenario, source: str | None = None) -> CompiledModel:
 
     burns = [Burn(thr_names.index(b.thruster), float(b.start), float(b.duration),
                   float(b.throttle)) for b in scenario.burn]
-    valves = [ValveSwitch(float(v.time), thr_names.index(v.thruster),
-                          _mixing_column(v.feed, tank_names)) for v in scenario.valve]
+    valves = _valves(scenario, thr_names, tank_names, leaks)
     settings = _integrator_settings(sim)
     label = source or f"scenario {scenario.name!r}"
     pend_P0_B = _pendulum_frames(pendulums)

@@ -337,6 +337,8 @@ def scheduled_events(model: CompiledModel) -> list[tuple[float, str]]:
             events.append((float(model.leak_start[j]),
                            f"leak '{model.thruster_names[j]}' open"))
     for v in model.valves:
+        if np.isfinite(model.leak_start[v.thruster]):
+            continue  # a leaking line following its thruster's valve (compile._valves)
         feed = ", ".join(f"{model.tank_names[i]} {share:g}" for i, share in enumerate(v.column)
                          if share != 0.0)
         events.append((v.time, f"valve switch: thruster '{model.thruster_names[v.thruster]}' "

@@ -721,7 +721,10 @@ class Leak(StrictModel):
     isotropically (no thrust: mass loss only). The engine carries it as a nozzle."""
 
     name: Name
-    tank: str = Field(description="the tank that leaks")
+    tank: str | None = Field(None, description="the tank that leaks (or give line)")
+    line: str | None = Field(None, description="a thruster whose feed line leaks: it draws "
+                             "from that thruster's tanks in its feed shares (its valves "
+                             "included) at its feed pressure (or give tank)")
     model: Literal["constant", "orifice"]
     rate: Positive | None = Field(None, description="[kg/s] constant model")
     speed: Positive | None = Field(None, description="[m/s] jet speed of a directed constant "
@@ -740,6 +743,9 @@ class Leak(StrictModel):
     @model_validator(mode="after")
     def _complete(self) -> Leak:
         problems = []
+        if (self.tank is None) == (self.line is None):
+            problems.append((("tank",), "give tank (a tank leaks) or line (a thruster's feed "
+                                        "line leaks), one of them"))
         if self.isotropic == (self.direction_B is not None):
             problems.append((("direction_B",), "give direction_B or isotropic = true (one "
                                                "of them)"))
@@ -906,6 +912,13 @@ class Scenario(StrictModel):
         _raise_if_any([problem for check in checks for problem in check(self)])
         return self
 
+    def feeding_tanks(self, thruster: str) -> list[Tank]:
+        """The tanks a thruster can draw from: its feed's and its valves' (a share > 0)."""
+        feeds = [t.feed for t in self.thruster if t.name == thruster]
+        feeds += [v.feed for v in self.valve if v.thruster == thruster]
+        names = {name for feed in feeds for name, share in feed.items() if share > 0}
+        return [t for t in self.tank if t.name in names]
+
 
 def _unique_names(s: Scenario) -> list[tuple[Loc, str]]:
     problems = []
@@ -930,25 +943,51 @@ def _feeds_name_tanks(s: Scenario) -> list[tuple[Loc, str]]:
 
 
 def _leaks_fit(s: Scenario) -> list[tuple[Loc, str]]:
-    """A leak names a tank; its name is unique among thrusters and leaks (it is stored as
-    a nozzle, thruster/<name>/...); an orifice needs the tank's pressure and density."""
+    """A leak names a tank, or a thruster whose line leaks (one propellant: not a mixture
+    thruster); its name is unique among thrusters and leaks (it is stored as a nozzle,
+    thruster/<name>/...); an orifice needs the pressure and density of every tank it can
+    draw from, and a line's tanks one density (the leak's density is the line's)."""
     tanks = {t.name: t for t in s.tank}
-    taken = {t.name for t in s.thruster}
+    thrusters = {t.name: t for t in s.thruster}
+    taken = set(thrusters)
     problems = []
     for index, leak in enumerate(s.leak):
         if leak.name in taken:
             problems.append((("leak", index, "name"), f"{leak.name!r} is taken: leaks and "
                              "thrusters share the names of thruster/<name>/"))
         taken.add(leak.name)
-        tank = tanks.get(leak.tank)
-        if tank is None:
+        if leak.line is not None:
+            thruster = thrusters.get(leak.line)
+            if thruster is None:
+                problems.append((("leak", index, "line"),
+                                 _unknown("thruster", leak.line, set(thrusters))))
+                continue
+            if thruster.feed_mode == "mixture":
+                problems.append((("leak", index, "line"), f"thruster {leak.line!r} mixes "
+                                 "propellants from one line each: give the leak the tank "
+                                 "of the line that leaks"))
+                continue
+            names = [t.name for t in s.feeding_tanks(leak.line)]
+        elif leak.tank in tanks:
+            names = [leak.tank]
+        else:
             problems.append((("leak", index, "tank"), _unknown("tank", leak.tank, set(tanks))))
             continue
-        if leak.model == "orifice":
+        if leak.model != "orifice":
+            continue
+        for name in names:
+            tank = tanks[name]
             if tank.pressure_range()[1] <= 0.0 or tank.propellant_density() is None:
                 problems.append((("leak", index, "model"), f"an orifice needs tank "
-                                 f"{leak.tank!r}'s pressure and propellant density: give "
+                                 f"{name!r}'s pressure and propellant density: give "
                                  "[tank.pressurisation] a pressure (and a density)"))
+        densities = {name: tanks[name].propellant_density() for name in names}
+        known = [d for d in densities.values() if d is not None]
+        if known and max(known) - min(known) > 1e-9 * max(known):
+            listed = ", ".join(f"{n} {d:g} kg/m^3" for n, d in densities.items())
+            problems.append((("leak", index, "line"), f"the line of {leak.line!r} carries "
+                             f"one propellant, its tanks' densities differ ({listed}): give "
+                             "the leak a tank"))
     return problems
 
 
@@ -960,15 +999,13 @@ def _performance_fits_feed(s: Scenario) -> list[tuple[Loc, str]]:
     states a pressure; its table covers every feed pressure they can reach (the share-
     weighted mean lies between the lowest tank's at empty and the highest's at t = 0)
     unless it extrapolates; thrust and Isp stay positive over that range."""
-    tanks = {t.name: t for t in s.tank}
     problems = []
     for index, th in enumerate(s.thruster):
         perf = th.performance
         if perf.model == "constant":
             continue
         where = ("thruster", index, "performance")
-        names = set(th.feed) | {n for v in s.valve if v.thruster == th.name for n in v.feed}
-        feeding = [tanks[n] for n in sorted(names) if n in tanks]
+        feeding = s.feeding_tanks(th.name)
         silent = [t.name for t in feeding if t.pressure_range()[1] <= 0.0]
         if silent:
             problems.append((where, "depends on the feed pressure, but tank(s) "
