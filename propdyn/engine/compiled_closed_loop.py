@@ -149,6 +149,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
             status = PAUSED  # the caller drains the closed spells
             break
         resuming = inside[0] > 0.0
+        ticked = False
         if not resuming and _tick_pending(t, grid, fsw):
             i_tick = fsw.counts[N_TICKS]
             # the reference's orbit frame reads B's acceleration under the commands held
@@ -168,6 +169,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
                 break
             # a sample at the tick instant: after the tick
             after = segment_between(t, t_next, base, law, busy, fsw)
+            ticked = True
             if n_rows > 0 and sample_times[n_rows - 1] == t:
                 sample_row(t, x, m, after, buffer[n_rows - 1])
                 held[n_rows - 1] = fsw.row
@@ -184,7 +186,10 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
             t0 = t
             f = np.empty(0)  # a corner: the RHS jumps, the stages restart
         t_next = next_corner(t0, grid, fsw.counts[N_TICKS], t_end)
-        seg = segment_between(t0, t_next, base, law, busy, fsw)
+        if ticked and not resuming:  # the segment after the tick, as sampled there
+            seg = after
+        else:
+            seg = segment_between(t0, t_next, base, law, busy, fsw)
         if not resuming:
             tau, who, kind = time_to_first_empty(seg, x, m, empty, t_next - t0)
             t_stop = t0 + tau if who >= 0 else t_next

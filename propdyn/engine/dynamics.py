@@ -38,13 +38,28 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
     In a burn with prescribed pointing (seg.point_mode) the attitude is slaved to the
     burn's reference (`slaved_dynamics`); otherwise every state is integrated."""
     if seg.point_mode == POINT_FREE:  # (omegadot_in and aux unused: any float array)
-        coupled(t, x, m, seg, xdot, out, want_out, xdot, xdot)
+        _coupled(t, x, m, seg, xdot, out, want_out, xdot, xdot)
     else:
         slaved_dynamics(t, x, m, seg, xdot, out, want_out, np.zeros(AUX_SIZE))
 
 
+# Each compiled (not inlined) call increments and decrements the reference count of every
+# array its arguments hold, about 50 for the model and the segment: the coupled body is
+# therefore inlined into `dynamics` (its free-attitude path, every evaluation of most runs),
+# and so are the roles that take many arrays; slaved_dynamics calls the compiled copy
+# `coupled`. Measured side by side (kernels loaded from the cache, idle machine): de-tumble
+# 0.152 -> 0.118 s simulating, leo-to-geo 2.46 -> 1.93 s, gps-slosh 0.25 -> 0.21 s; the
+# cold compile of every kernel 200 -> 228 s CPU (the body is compiled twice). Tried and
+# slower: one inlined copy run in a loop of passes (no gain), `dynamics` inlined into the
+# steppers (a cached DOP853 closed loop 1.9x slower, not understood; bench/README.md).
 @njit(cache=True)
 def coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
+    """The coupled dynamics (`_coupled`), for slaved_dynamics."""
+    _coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux)
+
+
+@njit(cache=True, inline="always")
+def _coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
     """The coupled dynamics. In a segment with prescribed pointing, omegadot is
     `omegadot_in` (the attitude is slaved) and `aux` receives what slaved_dynamics needs
     (effectors/pointing.py). (Decided from the segment, not by a literal argument: one

@@ -35,7 +35,7 @@ def _line(share, mu_ij, mudot_ij, r_src, rp_src, rN, a, b, momentum):
     b[2] += md * c2 + m_ * d2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _all_lines(tk, pend, thr, A, fl, td, pd, a, b, momentum):
     for j in range(thr.n):
         rN = thr.r_NB_B[j]
@@ -51,7 +51,7 @@ def _all_lines(tk, pend, thr, A, fl, td, pd, a, b, momentum):
                           momentum)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def coupled_terms(tk, pend, thr, A, fl, td, pd, body, system):
     """f_rot -= h' + omega x h of the lines (the contract's terms for their angular momentum;
     full mass model only)."""

@@ -333,7 +333,7 @@ def state(x, pend, at, P_B, td, pd):
                             pd.rp[k])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def coupled_terms(x, pend, at, P_B, pd, body, system):
     """Each live pendulum's point-mass rows (add_pendulum_terms); with the full mass model
     and a tank, the mass-rate terms of its propellant flowing on to the nozzles. A drained

@@ -140,7 +140,7 @@ REFINE_STEPS = 2048  # RK4 steps from the segment start to an event candidate (N
 NEWTON_ITERATIONS = 8
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fill_gas(x, ps, at, gd):
     """Each tank's gas at its present mass (pressure_formulas.gas_state) into gd."""
     g = gd.tank

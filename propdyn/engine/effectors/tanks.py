@@ -69,7 +69,7 @@ def new_data(n: int) -> TankData:
                     np.zeros((3, 3)), np.zeros((3, 3, 3)))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def state(x, tk, at, A, fl, td):
     """Fills td: each tank's mass and rates, its rigid fuel's centre of mass and inertia."""
     r_T, r_m, r_mm = td.r_work[0], td.r_work[1], td.r_work[2]
@@ -99,7 +99,7 @@ def state(x, tk, at, A, fl, td):
         congruence_into(TB, I_m, mrdot, td.I[1, i])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_properties(tk, td, body, mp):
     """Per tank, rigid fuel of mass m_r at r (from B):
     q = m r, q' = mdot r + m r', q'' = mddot r + 2 mdot r' + m r''      (eqs. 16-21)

@@ -160,7 +160,7 @@ def pressure_fed_flows(t, thr, ps, t0, thr_a, thr_b, A, fl, gd):
         fl.v[MUDOT, j] = fl.v[NUDOT, j] * s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def coupled_terms(thr, fl, body, system):
     """Thrust and its torque about B (eqs. 27, 52); with the full mass model the nozzle
     terms of eq. 26 (ERRATA 3) and the nozzle part of [K] (eqs. 53-54):
