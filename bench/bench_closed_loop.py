@@ -222,12 +222,13 @@ def section_basilisk(args):
     err01, _ = _omega_error(d["1/time"], d["1/omega_BN_B"], d[f"{ref_i}/time"],
                             d[f"{ref_i}/omega_BN_B"])
     own = rows[0]
-    print(f"speed ratio Basilisk dt 0.01 / propdyn at its own tolerances (best of each): "
-          f"{wall01 / min(own[1]):.2f}x (target >= 10x)  ({load()})")
+    print(f"speed ratio Basilisk dt 0.01 / propdyn at its own tolerances (best of each; "
+          f"propdyn {own[2]:.2e} deg/s, Basilisk {err01:.2e} deg/s): "
+          f"{wall01 / min(own[1]):.2f}x  ({load()})")
     # at equal accuracy: the fastest propdyn row at least as accurate as Basilisk at dt 0.01
     label, walls, err = min((r for r in rows if r[2] <= err01), key=lambda r: min(r[1]))
     print(f"speed ratio at equal accuracy (propdyn {label}: {err:.2e} deg/s; Basilisk dt 0.01: "
-          f"{err01:.2e} deg/s; best of each): {wall01 / min(walls):.2f}x")
+          f"{err01:.2e} deg/s; best of each): {wall01 / min(walls):.2f}x (issue 11: >= 10x)")
 
 
 def section_mapping_mc(n_runs):
