@@ -13,7 +13,8 @@ would cost a reference count per array per call.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from propdyn.engine.effectors import (
     flow_lines, gravity, hub, pendulums, pointing, pressurisation, tanks, thrusters,
@@ -40,16 +41,34 @@ def dynamics(t, x, m, seg, xdot, out, want_out):
     if seg.point_mode == POINT_FREE:  # (omegadot_in and aux unused: any float array)
         _coupled(t, x, m, seg, xdot, out, want_out, xdot, xdot)
     else:
+        _slaved(t, x, m, seg, xdot, out, want_out)
+
+
+def _slaved(t, x, m, seg, xdot, out, want_out):
+    """slaved_dynamics, compiled only into the kernels of runs with pointed burns (their
+    segments' point_R is an array; None elsewhere, and this is never reached there)."""
+
+
+@overload(_slaved, jit_options={"cache": True})
+def _slaved_for(t, x, m, seg, xdot, out, want_out):
+    if isinstance(seg.types[seg.fields.index("point_R")], types.NoneType):
+        def no_pointing(t, x, m, seg, xdot, out, want_out):
+            pass
+        return no_pointing
+
+    def pointing(t, x, m, seg, xdot, out, want_out):
         slaved_dynamics(t, x, m, seg, xdot, out, want_out, np.zeros(AUX_SIZE))
+    return pointing
 
 
 # Each compiled (not inlined) call increments and decrements the reference count of every
 # array its arguments hold, about 50 for the model and the segment: the coupled body is
 # therefore inlined into `dynamics` (its free-attitude path, every evaluation of most runs),
 # and so are the roles that take many arrays; slaved_dynamics calls the compiled copy
-# `coupled`. Measured side by side (kernels loaded from the cache, idle machine): de-tumble
-# 0.152 -> 0.118 s simulating, leo-to-geo 2.46 -> 1.93 s, gps-slosh 0.25 -> 0.21 s; the
-# cold compile of every kernel 200 -> 228 s CPU (the body is compiled twice). Tried and
+# `coupled`, compiled only for runs with pointed burns (`_slaved`). Measured side by side
+# (kernels loaded from the cache, idle machine): de-tumble 0.152 -> 0.118 s simulating,
+# leo-to-geo 2.46 -> 1.93 s, gps-slosh 0.25 -> 0.21 s; a cold `propdyn run
+# rocket-centrifugal` 119.5 -> 83.2 s CPU (143.2 s while every run compiled both). Tried and
 # slower: one inlined copy run in a loop of passes (no gain), `dynamics` inlined into the
 # steppers (a cached DOP853 closed loop 1.9x slower, not understood; bench/README.md).
 @njit(cache=True)

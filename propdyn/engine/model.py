@@ -110,7 +110,9 @@ class Segment(NamedTuple):
     work: Workspace  # the run's workspace (new_workspace), passed along
     # prescribed pointing of a burn (no [control]): the attitude is slaved (effectors/pointing)
     point_mode: int = 0  # POINT_FREE, POINT_VELOCITY ([BN] = point_R [PN](r_B, v_B)), POINT_FIXED
-    point_R: np.ndarray = np.eye(3)  # (3, 3) [RP] along the velocity, [BN] itself when fixed
+    # (3, 3) [RP] along the velocity, [BN] itself when fixed; None in a run without pointed
+    # burns: its kernels are then compiled without the slaved passes (dynamics._slaved)
+    point_R: np.ndarray | None = None
 
 
 class StateLayout(Layout):

@@ -44,16 +44,18 @@ class FlightSoftware:
         the burn's frame (HeldOutputWriter holds it back until that segment is known)."""
         return t in self.point_starts
 
-    def pointing(self, t0: float, t1: float) -> tuple[int, np.ndarray]:
+    def pointing(self, t0: float, t1: float) -> tuple[int, np.ndarray | None]:
         """(Segment.point_mode, point_R) of a segment (t0, t1): a pointed burn without
-        [control] slaves the attitude (burn windows are segment boundaries)."""
+        [control] slaves the attitude (burn windows are segment boundaries). A run without
+        pointed burns gives point_R None in every segment (its kernels have no slaved
+        passes); one with them an array in every segment (one compiled form per run)."""
         t = 0.5 * (t0 + t1)
         for p in self.pointings:
             if p.start <= t < p.stop:
                 if p.along_velocity:
                     return POINT_VELOCITY, np.ascontiguousarray(p.RP)
                 return POINT_FIXED, np.ascontiguousarray(p.RP @ mrp_to_dcm(p.sigma_PN))
-        return POINT_FREE, np.eye(3)
+        return POINT_FREE, (np.eye(3) if self.pointings else None)
 
     def events(self) -> list[tuple[float, str]]:
         """(time, text) of the controller's saturated spells."""
