@@ -53,7 +53,9 @@ def _slaved(t, x, m, seg, xdot, out, want_out):
 def _slaved_for(t, x, m, seg, xdot, out, want_out):
     if isinstance(seg.types[seg.fields.index("point_R")], types.NoneType):
         def no_pointing(t, x, m, seg, xdot, out, want_out):
-            pass
+            # a Segment built by hand with a point_mode but without point_R: say so rather
+            # than leave xdot unwritten
+            raise ValueError("a segment with prescribed pointing (point_mode) needs point_R")
         return no_pointing
 
     def pointing(t, x, m, seg, xdot, out, want_out):

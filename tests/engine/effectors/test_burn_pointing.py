@@ -168,3 +168,19 @@ def test_fixed_direction_burn_needs_the_torque_of_the_offset_thrust():
     BN = np.array([mrp_to_dcm(s) for s in r["hub/sigma_BN"][during]])
     np.testing.assert_allclose(BN[:, 2, :], np.broadcast_to(d, (during.sum(), 3)), atol=1e-14)
     assert np.all(r["control/prescribed_torque_B"][r.time < 2.0] == 0.0)
+
+
+def test_a_pointed_segment_without_its_frame_is_refused():
+    """Segment.point_R None (a run without pointed burns) compiles no slaved passes: a
+    segment built by hand with a point_mode but no point_R raises instead of leaving the
+    derivative unwritten."""
+    from propdyn.engine.compile import compile_model
+    from propdyn.engine.model import POINT_FIXED, Segment, new_workspace
+    from propdyn.engine.stepping.segment import rhs
+    from tests.engine.builders import build, free_space
+    model = compile_model(build(free_space(10.0)))
+    k = model.kernel
+    seg = Segment(0.0, np.zeros(0), np.zeros(0), model.A0.copy(), model.pend_P0_B,
+                  np.zeros(3), np.zeros(3), new_workspace(k), POINT_FIXED)
+    with pytest.raises(ValueError, match="needs point_R"):
+        rhs(0.0, model.x0.copy(), k, seg)
