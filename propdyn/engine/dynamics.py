@@ -33,59 +33,28 @@ from propdyn.engine.model import MASS_MODEL_FULL
 from propdyn.engine.vec import cross, mtv, mv, solve_in_place
 
 
-@njit(cache=True)
-def dynamics(t, x, m, seg, xdot, out, want_out):
-    """xdot = f(t, x); when `want_out`, also fill the diagnostics row `out` (layout.py).
-    In a burn with prescribed pointing (seg.point_mode) the attitude is slaved to the
-    burn's reference (`slaved_dynamics`); otherwise every state is integrated."""
-    if seg.point_mode == POINT_FREE:  # (omegadot_in and aux unused: any float array)
-        _coupled(t, x, m, seg, xdot, out, want_out, xdot, xdot)
-    else:
-        _slaved(t, x, m, seg, xdot, out, want_out)
-
-
-def _slaved(t, x, m, seg, xdot, out, want_out):
-    """slaved_dynamics, compiled only into the kernels of runs with pointed burns (their
-    segments' point_R is an array; None elsewhere, and this is never reached there)."""
-
-
-@overload(_slaved, jit_options={"cache": True})
-def _slaved_for(t, x, m, seg, xdot, out, want_out):
-    if isinstance(seg.types[seg.fields.index("point_R")], types.NoneType):
-        def no_pointing(t, x, m, seg, xdot, out, want_out):
-            # a Segment built by hand with a point_mode but without point_R: say so rather
-            # than leave xdot unwritten
-            raise ValueError("a segment with prescribed pointing (point_mode) needs point_R")
-        return no_pointing
-
-    def pointing(t, x, m, seg, xdot, out, want_out):
-        slaved_dynamics(t, x, m, seg, xdot, out, want_out, np.zeros(AUX_SIZE))
-    return pointing
-
-
 # Each compiled (not inlined) call increments and decrements the reference count of every
 # array its arguments hold, about 50 for the model and the segment: the coupled body is
-# therefore inlined into `dynamics` (its free-attitude path, every evaluation of most runs),
-# and so are the roles that take many arrays; slaved_dynamics calls the compiled copy
-# `coupled`, compiled only for runs with pointed burns (`_slaved`). Measured side by side
-# (kernels loaded from the cache, idle machine): de-tumble 0.152 -> 0.118 s simulating,
-# leo-to-geo 2.46 -> 1.93 s, gps-slosh 0.25 -> 0.21 s; a cold `propdyn run
-# rocket-centrifugal` 119.5 -> 83.2 s CPU (143.2 s while every run compiled both). Tried and
-# slower: one inlined copy run in a loop of passes (no gain), `dynamics` inlined into the
-# steppers (a cached DOP853 closed loop 1.9x slower, not understood; bench/README.md).
+# therefore written in `dynamics` itself, the roles that take many arrays inlined into it,
+# and slaved_dynamics calls its second form. (It was an inline="always" function: numba
+# deep-copied its IR into dynamics, 12 s of a 67 s cold compile of rocket-centrifugal.)
+# Tried and slower: one inlined copy run in a loop of passes (no gain), `dynamics` inlined
+# into the steppers (a cached DOP853 closed loop 1.9x slower, not understood;
+# bench/README.md).
 @njit(cache=True)
-def coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
-    """The coupled dynamics (`_coupled`), for slaved_dynamics."""
-    _coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux)
-
-
-@njit(cache=True, inline="always")
-def _coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
-    """The coupled dynamics. In a segment with prescribed pointing, omegadot is
-    `omegadot_in` (the attitude is slaved) and `aux` receives what slaved_dynamics needs
-    (effectors/pointing.py). (Decided from the segment, not by a literal argument: one
-    compiled specialization less of the largest kernel.)"""
-    prescribed = seg.point_mode != POINT_FREE
+def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
+    """xdot = f(t, x); when `want_out`, also fill the diagnostics row `out` (layout.py).
+    In a burn with prescribed pointing (seg.point_mode) the attitude is slaved to the
+    burn's reference (`slaved_dynamics`); otherwise every state is integrated.
+    slaved_dynamics' own passes give `omegadot_in` and `aux`: omegadot is then
+    `omegadot_in` (the attitude is slaved) and `aux` receives what it needs
+    (effectors/pointing.py). Whether they are given is decided when compiling (numba
+    prunes a branch on an argument that is None): the steppers' form has the free body
+    only, and the form with both is compiled only for runs with pointed burns."""
+    if omegadot_in is None:
+        if seg.point_mode != POINT_FREE:
+            _slaved(t, x, m, seg, xdot, out, want_out)
+            return
     at, hb, tk, thr, pend = m.at, m.hub, m.tanks, m.thrusters, m.pendulums
     A, P_B, w = seg.A, seg.pend_P_B, seg.work
     fl, td, pd, gd, mp, system = w.fl, w.td, w.pd, w.gas, w.mp, w.system  # filled in place
@@ -119,14 +88,14 @@ def _coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
     hub.held_commands(seg.force_B, seg.torque_B, system)
 
     # solve for the non-gravitational acceleration of B and omegadot; gravity at C
-    if prescribed:
+    if omegadot_in is not None:  # (the slaved passes' form: pruned in the steppers')
         sol = pointing.solve_slaved(system, omegadot_in, aux)
     else:
         sol = solve_in_place(system.M, system.f)  # (the system is rebuilt at every call)
     m_sc = mp.s[M]
     g_N, r_CN_N = gravity.at_centre_of_mass(m.gravity, x[X.r_BN_N:X.r_BN_N + 3], body.BN,
                                             mp.v[Q], m_sc)
-    if prescribed:
+    if aux is not None:
         pointing.record(thr, fl, m_sc, mp.s[MDOT], r_CN_N, aux)
 
     hub.derivatives(x, body, sol, g_N, xdot)
@@ -153,7 +122,29 @@ def _coupled(t, x, m, seg, xdot, out, want_out, omegadot_in, aux):
         tanks.outputs(x, tk, at, td, gd, out)
         thrusters.outputs(x, thr, at, fl, A, gd, out)
         pendulums.outputs(x, pend, at, pd, out)
-        pointing.outputs(at, aux, prescribed, out)
+        if aux is None:
+            pointing.outputs(at, xdot, False, out)  # (aux unused: any float array)
+        else:
+            pointing.outputs(at, aux, True, out)
+
+
+def _slaved(t, x, m, seg, xdot, out, want_out):
+    """slaved_dynamics, compiled only into the kernels of runs with pointed burns (their
+    segments' point_R is an array; None elsewhere, and this is never reached there)."""
+
+
+@overload(_slaved, jit_options={"cache": True})
+def _slaved_for(t, x, m, seg, xdot, out, want_out):
+    if isinstance(seg.types[seg.fields.index("point_R")], types.NoneType):
+        def no_pointing(t, x, m, seg, xdot, out, want_out):
+            # a Segment built by hand with a point_mode but without point_R: say so rather
+            # than leave xdot unwritten
+            raise ValueError("a segment with prescribed pointing (point_mode) needs point_R")
+        return no_pointing
+
+    def pointing(t, x, m, seg, xdot, out, want_out):
+        slaved_dynamics(t, x, m, seg, xdot, out, want_out, np.zeros(AUX_SIZE))
+    return pointing
 
 
 @njit(cache=True)
@@ -175,14 +166,14 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
     if seg.point_mode == POINT_FIXED:
         y[sig:sig + 3] = dcm_to_mrp(seg.point_R)
         y[om:om + 3] = 0.0
-        coupled(t, y, m, seg, xdot, out, want_out, np.zeros(3), aux)
+        dynamics(t, y, m, seg, xdot, out, want_out, np.zeros(3), aux)
     else:
         r, v = x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3]
         g_B = gravity_acceleration(g.model, g.mu, g.j2, g.r_eq, r)
         BN, w_N = slaved_attitude(x, seg, g_B)
         y[sig:sig + 3] = dcm_to_mrp(BN)
         y[om:om + 3] = mv(BN, w_N)
-        coupled(t, y, m, seg, xdot, out, np.bool_(False), np.zeros(3), aux)
+        dynamics(t, y, m, seg, xdot, out, np.bool_(False), np.zeros(3), aux)
         a_N = xdot[X.v_BN_N:X.v_BN_N + 3].copy()
         BN, w_N = slaved_attitude(x, seg, a_N)
         w_B = mv(BN, w_N)
@@ -201,7 +192,7 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
         y[sig:sig + 3] = dcm_to_mrp(BN)
         y[om:om + 3] = w_B
         aux[:] = 0.0
-        coupled(t, y, m, seg, xdot, out, want_out, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
+        dynamics(t, y, m, seg, xdot, out, want_out, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
     for a in range(3):
         xdot[sig + a] = 0.0
         xdot[om + a] = 0.0
