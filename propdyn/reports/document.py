@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Sequence
+from functools import partial
+from typing import Callable, Sequence
 
 from matplotlib.figure import Figure
 
 from propdyn.engine.output import Result
-from propdyn.reports.figures import Run, make_figures, members, new_figure, parse_scenario
+from propdyn.reports.figures import Run, figure_makers, members, new_figure, parse_scenario
 from propdyn.reports.pages import save_pages
 from propdyn.results.units import COUNT, is_count, summary_unit
 
@@ -40,23 +41,40 @@ def write_report(result: Result | Sequence[Result], out_dir: str | os.PathLike,
     toml_text = scenario_toml if scenario_toml is not None else getattr(result, "scenario_toml", "")
     run = Run(result, scenario=parse_scenario(toml_text or ""))
     title = title or run.scenario.get("name") or "propdyn run"
-    figures = make_figures(run)
-    return save_figures(out_dir, figures, summary_page(run, title), title, PDF_NAME)
+    # each figure made where it is drawn (reports/parallel_pages.py: two processes)
+    return save_figures(out_dir, figure_makers(run), partial(summary_page, run, title), title,
+                        PDF_NAME)
 
 
-def save_figures(out_dir: Path, figures: dict[str, Figure], first_page: Figure | list[Figure],
-                 title: str, pdf_name: str) -> list[Path]:
-    """`<name>.png` per figure, then one PDF: the first page(s), then the figures. The paths
-    written (PNGs, then the PDF)."""
+def save_figures(out_dir: Path, figures: dict[str, Figure | Callable[[], Figure | None]],
+                 first_page: Figure | list[Figure] | Callable[[], Figure], title: str,
+                 pdf_name: str, workers: int | None = None) -> list[Path]:
+    """`<name>.png` per figure, then one PDF: the first page(s), then the figures. A figure
+    (or the first page) may be given as the function that makes it (None: no such figure),
+    called where the page is drawn. The paths written (PNGs, then the PDF); `workers`: see
+    pages.save_pages."""
     first = first_page if isinstance(first_page, list) else [first_page]
-    pngs = [out_dir / f"{name}.png" for name in figures]
     pdf = out_dir / pdf_name
     # each figure drawn once, for its PNG and its PDF page (reports/pages.py)
-    save_pages([(page, None, True) for page in first]
-               + [(figure, png, True) for figure, png in zip(figures.values(), pngs)],
-               pdf, metadata={"Title": title, "Creator": "propdyn"},
-               png_kwargs={"compress_level": PNG_COMPRESSION})
+    made = save_pages([_page(page, None) for page in first]
+                      + [_page(figure, out_dir / f"{name}.png")
+                         for name, figure in figures.items()],
+                      pdf, metadata={"Title": title, "Creator": "propdyn"},
+                      png_kwargs={"compress_level": PNG_COMPRESSION}, workers=workers)
+    pngs = [out_dir / f"{name}.png" for name, done in zip(figures, made[len(first):]) if done]
     return [*pngs, pdf]
+
+
+def _page(figure: Figure | Callable[[], Figure | None], png: Path | None):
+    """A page for save_pages: (figure, png, in the PDF), or the function that makes it."""
+    if not callable(figure):
+        return figure, png, True
+    return partial(_made_page, figure, png)
+
+
+def _made_page(make: Callable[[], Figure | None], png: Path | None):
+    figure = make()
+    return None if figure is None else (figure, png, True)
 
 
 # -- the summary page ---------------------------------------------------------------------------

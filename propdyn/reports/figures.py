@@ -14,6 +14,7 @@ import re
 import textwrap
 import tomllib
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Callable, Sequence
 
 import numpy as np
@@ -1007,9 +1008,19 @@ FIGURES: dict[str, Callable[..., Figure | None]] = {
 }
 
 
+def figure_makers(runs) -> dict[str, Callable[[], Figure | None]]:
+    """Each figure's function bound to the runs (and the report style), in report order: a
+    report makes each where it draws it (reports/parallel_pages.py)."""
+    runs = as_runs(runs)
+    return {name: partial(_styled, make, runs) for name, make in FIGURES.items()}
+
+
+def _styled(make: Callable[..., Figure | None], runs: list[Run]) -> Figure | None:
+    with rc_context(STYLE):
+        return make(runs)
+
+
 def make_figures(runs) -> dict[str, Figure]:
     """Every figure the runs have data for, in report order."""
-    runs = as_runs(runs)
-    with rc_context(STYLE):
-        return {name: figure for name, make in FIGURES.items()
-                if (figure := make(runs)) is not None}
+    return {name: figure for name, make in figure_makers(runs).items()
+            if (figure := make()) is not None}

@@ -163,45 +163,128 @@ class PageRenderer(RendererAgg):
                                (self.height - y) * self._points, s, prop, angle, mtext=mtext)
 
 
-def save_pages(pages: Iterable[tuple[Figure, Path | None, bool]], pdf_path: str | os.PathLike,
-               metadata: dict, png_kwargs: dict) -> None:
+Page = tuple[Figure, "Path | None", bool]  # (figure, its PNG or None, whether in the PDF)
+
+
+def save_pages(pages: Iterable, pdf_path: str | os.PathLike, metadata: dict, png_kwargs: dict,
+               workers: int | None = None) -> list[bool]:
     """Draw each (figure, png_path or None, in_pdf) once: the PNG (at the figure's dpi) and,
-    when in_pdf, the next page of `pdf_path`, in order. The figures must share one size."""
-    pdf = PdfFile(pdf_path, metadata=metadata)
-    renderer = None
-    # PNG encoding (zlib, without the GIL) overlaps the drawing of the next page
-    encoder = ThreadPoolExecutor(max_workers=1)
-    encoded = []
+    when in_pdf, the next page of `pdf_path`, in order. The figures must share one size. An
+    item may be a callable that makes that tuple (or None: no such page), called in the
+    process that draws it. Returns, per item, whether it made a page.
+
+    `workers` 2 (the default where a second CPU, fork and no other thread are there): a forked
+    process draws some of the pages too (reports/parallel_pages.py); the PDF is still one
+    file, its pages in order, written by this process."""
+    pages = list(pages)
+    if workers is None:
+        workers = default_workers(len(pages))
+    if workers > 1:
+        from propdyn.reports.parallel_pages import save_pages_forked
+
+        return save_pages_forked(pages, pdf_path, metadata, png_kwargs)
+    writer = PdfWriter(pdf_path, metadata, png_kwargs)
     try:
-        for figure, png, in_pdf in pages:
-            width_in, height_in = figure.get_size_inches()
-            width, height = figure.bbox.size
-            if renderer is None or (renderer.width, renderer.height, renderer.dpi) != (
-                    width, height, figure.dpi):
-                renderer = PageRenderer(width, height, figure.dpi)
-            shared = in_pdf and not needs_raster(figure)
-            page = None
-            if shared:
-                pdf.newPage(width_in, height_in)
-                page = RendererPdf(pdf, figure.dpi, height_in, width_in)
-            renderer.start_page(page)
-            figure.draw(renderer)
-            if page is not None:
-                page.finalize()
-                pdf.endStream()
-            renderer.page = None
-            if png is not None:  # a copy: the renderer paints the next page meanwhile
-                encoded.append(encoder.submit(
-                    mpl.image.imsave, png, np.array(renderer.buffer_rgba()), format="png",
-                    origin="upper", dpi=figure.dpi, pil_kwargs=png_kwargs))
-            if in_pdf and not shared:
-                _pdf_pass(figure, pdf, width_in, height_in)
-        pdf.finalize()
-        for done in encoded:
-            done.result()  # an encoding error is raised here
+        made = [writer.draw(index, make_page(page)) for index, page in enumerate(pages)]
+        writer.finish()
     finally:
-        encoder.shutdown(wait=True)
-        pdf.close()
+        writer.close()
+    return made
+
+
+def make_page(page) -> Page | None:
+    return page() if callable(page) else page
+
+
+def default_workers(count: int) -> int:
+    """2 where drawing in a forked process helps and is safe: two pages or more, a second CPU
+    for this process, os.fork, and no other thread (a fork copies only the calling thread:
+    locks another one holds would stay locked in the child)."""
+    import threading
+
+    if count < 2 or not hasattr(os, "fork") or threading.active_count() != 1:
+        return 1
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    return 2 if cpus >= 2 else 1
+
+
+class PdfWriter:
+    """The PDF file, the page renderer and the PNG encoder of one process that draws pages;
+    pages may be drawn out of order (`draw(index, ...)`): the PDF lists them by index."""
+
+    def __init__(self, pdf_path, metadata: dict, png_kwargs: dict):
+        self.pdf = PdfFile(pdf_path, metadata=metadata)
+        self.png_kwargs = png_kwargs
+        self.renderer: PageRenderer | None = None
+        # PNG encoding (zlib, without the GIL) overlaps the drawing of the next page
+        self.encoder = ThreadPoolExecutor(max_workers=1)
+        self.encoded = []
+        self.page_refs: dict[int, object] = {}
+
+    def draw(self, index: int, page: Page | None, in_pdf: bool | None = None) -> bool:
+        """Draw a page: its PNG, and its PDF page unless in_pdf is False (None: as the
+        page says)."""
+        if page is None:
+            return False
+        figure, png, page_in_pdf = page
+        in_pdf = page_in_pdf if in_pdf is None else in_pdf
+        width_in, height_in = figure.get_size_inches()
+        renderer = self.renderer_for(figure)
+        shared = in_pdf and not needs_raster(figure)
+        pdf_page = None
+        if shared:
+            pdf_page = self.new_page(index, width_in, height_in, figure.dpi)
+        renderer.start_page(pdf_page)
+        figure.draw(renderer)
+        if pdf_page is not None:
+            self.end_page(pdf_page)
+        renderer.page = None
+        if png is not None:
+            self.encode_png(renderer, png, figure.dpi)
+        if in_pdf and not shared:
+            _pdf_pass(figure, self.pdf, width_in, height_in)
+            self.page_refs[index] = self.pdf.pageList[-1]  # the page _pdf_pass began
+        return True
+
+    def renderer_for(self, figure: Figure) -> "PageRenderer":
+        width, height = figure.bbox.size
+        renderer = self.renderer
+        if renderer is None or (renderer.width, renderer.height, renderer.dpi) != (
+                width, height, figure.dpi):
+            renderer = self.renderer = PageRenderer(width, height, figure.dpi)
+        return renderer
+
+    def new_page(self, index: int, width_in: float, height_in: float, dpi: float) -> RendererPdf:
+        self.pdf.newPage(width_in, height_in)
+        self.page_refs[index] = self.pdf.pageList[-1]
+        return RendererPdf(self.pdf, dpi, height_in, width_in)
+
+    def end_page(self, page: RendererPdf) -> None:
+        page.finalize()
+        self.pdf.endStream()
+
+    def encode_png(self, renderer: "PageRenderer", png, dpi: float) -> None:
+        # a copy: the renderer paints the next page meanwhile
+        self.encoded.append(self.encoder.submit(
+            mpl.image.imsave, png, np.array(renderer.buffer_rgba()), format="png",
+            origin="upper", dpi=dpi, pil_kwargs=self.png_kwargs))
+
+    def finish(self) -> None:
+        """The pages in index order, the file's end; raises an error of a PNG's encoding."""
+        self.pdf.pageList[:] = [self.page_refs[index] for index in sorted(self.page_refs)]
+        self.pdf.finalize()
+        self.wait_for_pngs()
+
+    def wait_for_pngs(self) -> None:
+        for done in self.encoded:
+            done.result()
+
+    def close(self) -> None:
+        self.encoder.shutdown(wait=True)
+        self.pdf.close()
 
 
 def needs_raster(figure: Figure) -> bool:

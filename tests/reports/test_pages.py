@@ -4,15 +4,18 @@ positions in points and the same text as `PdfPages.savefig`'s."""
 
 from __future__ import annotations
 
+import os
 import re
+import threading
 import zlib
 
 import numpy as np
+import pytest
 from matplotlib.backends.backend_pdf import PdfPages
 from PIL import Image
 
 from propdyn.reports.figures import PAGE_DPI, new_figure
-from propdyn.reports.pages import save_pages
+from propdyn.reports.pages import default_workers, save_pages
 
 
 def busy_figure():
@@ -111,3 +114,83 @@ def test_pages_in_order_and_png_only_pages(tmp_path):
     data = (tmp_path / "r.pdf").read_bytes()
     assert len(re.findall(rb"/Type /Page\b", data)) == 2
     assert (tmp_path / "b.png").exists() and (tmp_path / "c.png").exists()
+
+
+def page_streams(pdf_path) -> list[bytes]:
+    """Each page's content stream, decompressed, in the order of the page tree, with the
+    names of fonts, alpha states and XObjects (numbered in order of first use) blanked."""
+    data = pdf_path.read_bytes()
+    objects = {int(number): body for number, body in
+               re.findall(rb"(?m)^(\d+) 0 obj\n(.*?)\nendobj", data, re.S)}
+    kids = re.search(rb"/Kids \[ ?(.*?)\]", data, re.S).group(1)
+    streams = []
+    for page in re.findall(rb"(\d+) 0 R", kids):
+        contents = int(re.search(rb"/Contents (\d+) 0 R", objects[int(page)]).group(1))
+        raw = re.search(rb"stream\r?\n(.*)\r?\nendstream", objects[contents], re.S).group(1)
+        streams.append(re.sub(rb"/([A-Z][A-Za-z]?)\d+\b", rb"/\1#", zlib.decompress(raw)))
+    return streams
+
+
+def mixed_pages(tmp_path, tag):
+    """A 3-D/log/marker page, a page made where it is drawn, an image page, no page, a
+    PNG-only page and a last vector page."""
+    return [(busy_figure(), tmp_path / f"{tag}-busy.png", True),
+            lambda: (busy_figure(), tmp_path / f"{tag}-made.png", True),
+            (image_figure(), tmp_path / f"{tag}-map.png", True),
+            lambda: None,
+            (new_figure("PNG only"), tmp_path / f"{tag}-only.png", False),
+            (new_figure("last page"), None, True)]
+
+
+def test_two_processes_draw_the_same_report_as_one(tmp_path):
+    one = save_pages(mixed_pages(tmp_path, "one"), tmp_path / "one.pdf", metadata={},
+                     png_kwargs={}, workers=1)
+    two = save_pages(mixed_pages(tmp_path, "two"), tmp_path / "two.pdf", metadata={},
+                     png_kwargs={}, workers=2)
+    assert one == two == [True, True, True, False, True, True]
+    for name in ("busy", "made", "map", "only"):
+        assert np.array_equal(np.asarray(Image.open(tmp_path / f"one-{name}.png")),
+                              np.asarray(Image.open(tmp_path / f"two-{name}.png"))), name
+    streams = page_streams(tmp_path / "one.pdf")
+    assert len(streams) == 4 and b"last page" not in streams[0]
+    assert page_streams(tmp_path / "two.pdf") == streams  # the same pages, in order
+    with pytest.raises(ChildProcessError):  # the worker was waited for
+        os.waitpid(-1, os.WNOHANG)
+
+
+def test_a_page_the_worker_fails_is_drawn_here(tmp_path):
+    parent = os.getpid()
+
+    def fails_in_the_worker():
+        if os.getpid() != parent:
+            raise RuntimeError("worker only")
+        return busy_figure(), tmp_path / "b.png", True
+
+    pages = [fails_in_the_worker] * 4 + [(new_figure("end"), tmp_path / "e.png", True)]
+    assert save_pages(pages, tmp_path / "r.pdf", metadata={}, png_kwargs={}, workers=2) \
+        == [True] * 5
+    assert len(page_streams(tmp_path / "r.pdf")) == 5
+
+
+def test_an_error_of_a_page_raises_here_and_the_worker_is_gone(tmp_path):
+    def broken():
+        raise ValueError("no such data")
+
+    pages = [(new_figure(f"page {k}"), tmp_path / f"{k}.png", True) for k in range(4)]
+    with pytest.raises(ValueError, match="no such data"):
+        save_pages(pages + [broken], tmp_path / "r.pdf", metadata={}, png_kwargs={}, workers=2)
+    with pytest.raises(ChildProcessError):
+        os.waitpid(-1, os.WNOHANG)
+
+
+def test_one_process_while_another_thread_runs():
+    assert default_workers(10) in (1, 2)
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert default_workers(10) == 1
+    finally:
+        stop.set()
+        other.join()
+    assert default_workers(1) == 1
