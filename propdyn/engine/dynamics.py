@@ -12,6 +12,8 @@ would cost a reference count per array per call.
 
 from __future__ import annotations
 
+import types as pytypes
+
 import numpy as np
 from numba import njit, types
 from numba.extending import overload
@@ -36,7 +38,7 @@ from propdyn.engine.vec import cross, mtv, mv, solve_in_place
 # Each compiled (not inlined) call increments and decrements the reference count of every
 # array its arguments hold, about 50 for the model and the segment: the coupled body is
 # therefore written in `dynamics` itself, the roles that take many arrays inlined into it,
-# and slaved_dynamics calls its second form. (It was an inline="always" function: numba
+# and slaved_dynamics calls its second form, `coupled`. (It was an inline="always" function: numba
 # deep-copied its IR into dynamics, 12 s of a 67 s cold compile of rocket-centrifugal.)
 # Tried and slower: one inlined copy run in a loop of passes (no gain), `dynamics` inlined
 # into the steppers (a cached DOP853 closed loop 1.9x slower, not understood;
@@ -50,7 +52,7 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
     `omegadot_in` (the attitude is slaved) and `aux` receives what it needs
     (effectors/pointing.py). Whether they are given is decided when compiling (numba
     prunes a branch on an argument that is None): the steppers' form has the free body
-    only, and the form with both is compiled only for runs with pointed burns."""
+    only; the form with both is `coupled`, compiled only for runs with pointed burns."""
     if omegadot_in is None:
         if seg.point_mode != POINT_FREE:
             _slaved(t, x, m, seg, xdot, out, want_out)
@@ -128,6 +130,20 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
             pointing.outputs(at, aux, True, out)
 
 
+def _second_form(function, name: str):
+    """The same Python function under another name, for a dispatcher of its own."""
+    copy = pytypes.FunctionType(function.__code__, function.__globals__, name,
+                                function.__defaults__, function.__closure__)
+    copy.__qualname__, copy.__doc__ = name, function.__doc__
+    return copy
+
+
+# slaved_dynamics' passes: `dynamics` with omegadot_in and aux, in a dispatcher of its own (a
+# call from slaved_dynamics to `dynamics` itself, while dynamics compiles, is typed as a
+# recursive call, which numba's cache does not link: that kernel crashed once loaded)
+coupled = njit(cache=True)(_second_form(dynamics.py_func, "coupled"))
+
+
 def _slaved(t, x, m, seg, xdot, out, want_out):
     """slaved_dynamics, compiled only into the kernels of runs with pointed burns (their
     segments' point_R is an array; None elsewhere, and this is never reached there)."""
@@ -166,14 +182,14 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
     if seg.point_mode == POINT_FIXED:
         y[sig:sig + 3] = dcm_to_mrp(seg.point_R)
         y[om:om + 3] = 0.0
-        dynamics(t, y, m, seg, xdot, out, want_out, np.zeros(3), aux)
+        coupled(t, y, m, seg, xdot, out, want_out, np.zeros(3), aux)
     else:
         r, v = x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3]
         g_B = gravity_acceleration(g.model, g.mu, g.j2, g.r_eq, r)
         BN, w_N = slaved_attitude(x, seg, g_B)
         y[sig:sig + 3] = dcm_to_mrp(BN)
         y[om:om + 3] = mv(BN, w_N)
-        dynamics(t, y, m, seg, xdot, out, np.bool_(False), np.zeros(3), aux)
+        coupled(t, y, m, seg, xdot, out, np.bool_(False), np.zeros(3), aux)
         a_N = xdot[X.v_BN_N:X.v_BN_N + 3].copy()
         BN, w_N = slaved_attitude(x, seg, a_N)
         w_B = mv(BN, w_N)
@@ -192,7 +208,7 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
         y[sig:sig + 3] = dcm_to_mrp(BN)
         y[om:om + 3] = w_B
         aux[:] = 0.0
-        dynamics(t, y, m, seg, xdot, out, want_out, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
+        coupled(t, y, m, seg, xdot, out, want_out, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
     for a in range(3):
         xdot[sig + a] = 0.0
         xdot[om + a] = 0.0
