@@ -55,7 +55,7 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
     only; the form with both is `coupled`, compiled only for runs with pointed burns."""
     if omegadot_in is None:
         if seg.point_mode != POINT_FREE:
-            _slaved(t, x, m, seg, xdot, out, want_out)
+            _slaved(t, x, m, seg, xdot, out, want_out, omegadot_in)
             return
     at, hb, tk, thr, pend = m.at, m.hub, m.tanks, m.thrusters, m.pendulums
     A, P_B, w = seg.A, seg.pend_P_B, seg.work
@@ -144,21 +144,28 @@ def _second_form(function, name: str):
 coupled = njit(cache=True)(_second_form(dynamics.py_func, "coupled"))
 
 
-def _slaved(t, x, m, seg, xdot, out, want_out):
+def _slaved(t, x, m, seg, xdot, out, want_out, omegadot_in):
     """slaved_dynamics, compiled only into the kernels of runs with pointed burns (their
     segments' point_R is an array; None elsewhere, and this is never reached there)."""
 
 
 @overload(_slaved, jit_options={"cache": True})
-def _slaved_for(t, x, m, seg, xdot, out, want_out):
+def _slaved_for(t, x, m, seg, xdot, out, want_out, omegadot_in):
+    if not isinstance(omegadot_in, (types.NoneType, types.Omitted)):
+        # `coupled`, slaved_dynamics' own form, never takes this branch; typed as nothing so
+        # that no compile path of it can reach slaved_dynamics again (a recursive call,
+        # which numba's cache cannot link)
+        def given(t, x, m, seg, xdot, out, want_out, omegadot_in):
+            pass
+        return given
     if isinstance(seg.types[seg.fields.index("point_R")], types.NoneType):
-        def no_pointing(t, x, m, seg, xdot, out, want_out):
+        def no_pointing(t, x, m, seg, xdot, out, want_out, omegadot_in):
             # a Segment built by hand with a point_mode but without point_R: say so rather
             # than leave xdot unwritten
             raise ValueError("a segment with prescribed pointing (point_mode) needs point_R")
         return no_pointing
 
-    def pointing(t, x, m, seg, xdot, out, want_out):
+    def pointing(t, x, m, seg, xdot, out, want_out, omegadot_in):
         slaved_dynamics(t, x, m, seg, xdot, out, want_out, np.zeros(AUX_SIZE))
     return pointing
 
