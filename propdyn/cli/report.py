@@ -37,7 +37,14 @@ def report(
     Several results: the same figures with the runs overlaid, for two runs their differences
     (attitude angle, rates, position, mass), and a side-by-side table of the key figures.
     """
+    import gc
+
+    # a short-lived process that makes many small objects (matplotlib's artists, ticks,
+    # text): fewer collections of the youngest generation, and none of the modules imported
+    gc.set_threshold(20_000, 20, 20)
     from propdyn.reports.document import write_report  # matplotlib: only when needed
+
+    gc.freeze()
 
     if labels and len(labels) != len(result_files):
         typer.echo(f"error: --label: {len(labels)} labels for {len(result_files)} result "
