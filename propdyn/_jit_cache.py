@@ -42,6 +42,10 @@ COMPILE_TIMES_FILE = "compile-seconds.json"
 # `@njit(...)` or `@numba.njit(...)` with cache=True, then (after other decorators) its def.
 _DECORATOR = re.compile(r"^@(?:numba\.)?n?jit\((?P<args>[^)]*)\)\s*(?:#.*)?$")
 _DEF = re.compile(r"^def\s+(?P<name>\w+)\s*\(")
+# `name = njit(...)(_second_form(other.py_func, "name"))`: another dispatcher of the same
+# function (dynamics.coupled), whose co_firstlineno is the other's
+_SECOND_FORM = re.compile(r"^(?P<name>\w+)\s*=\s*(?:numba\.)?n?jit\((?P<args>[^)]*)\)"
+                          r"\(_second_form\((?P<of>\w+)\.py_func")
 _CALL = re.compile(r"(\w+)\(")
 _DEFINED = re.compile(r"^\s*def (\w+)\(", re.MULTILINE)
 
@@ -109,6 +113,11 @@ def engine_kernels(engine_dir: Path = ENGINE_DIR) -> list[Kernel]:
     kernels = []
     for path, text in texts.items():
         lines = text.splitlines()
+        second_forms = {}
+        for line in lines:
+            match = _SECOND_FORM.match(line)
+            if match is not None and "cache=True" in match["args"]:
+                second_forms[match["name"]] = match["of"]
         for i, line in enumerate(lines):
             match = _DECORATOR.match(line)
             if match is None or "cache=True" not in match["args"] or "inline" in match["args"]:
@@ -121,6 +130,9 @@ def engine_kernels(engine_dir: Path = ENGINE_DIR) -> list[Kernel]:
                     kernels.append(Kernel(path, found["name"], i + 1,
                                           calls.get(found["name"], 0) > 0))
                     break
+        of = {k.name: k for k in kernels if k.source == path}
+        kernels += [Kernel(path, name, of[other].first_line, calls.get(name, 0) > 0)
+                    for name, other in second_forms.items() if other in of]
     return kernels
 
 
