@@ -211,6 +211,23 @@ def default_workers(count: int) -> int:
     return 2 if cpus >= 2 else 1
 
 
+def renderer_for(renderer: "PageRenderer | None", figure: Figure) -> "PageRenderer":
+    """`renderer` again if it has the figure's size and dpi, else a new one."""
+    width, height = figure.bbox.size
+    if renderer is None or (renderer.width, renderer.height, renderer.dpi) != (
+            width, height, figure.dpi):
+        renderer = PageRenderer(width, height, figure.dpi)
+    return renderer
+
+
+def encode_png(encoder: ThreadPoolExecutor, renderer: "PageRenderer", png, dpi: float,
+               png_kwargs: dict):
+    """The renderer's page written to `png` by the encoder's thread (a copy of the pixels:
+    the renderer paints the next page meanwhile)."""
+    return encoder.submit(mpl.image.imsave, png, np.array(renderer.buffer_rgba()),
+                          format="png", origin="upper", dpi=dpi, pil_kwargs=png_kwargs)
+
+
 class PdfWriter:
     """The PDF file, the page renderer and the PNG encoder of one process that draws pages;
     pages may be drawn out of order (`draw(index, ...)`): the PDF lists them by index."""
@@ -250,12 +267,8 @@ class PdfWriter:
         return True
 
     def renderer_for(self, figure: Figure) -> "PageRenderer":
-        width, height = figure.bbox.size
-        renderer = self.renderer
-        if renderer is None or (renderer.width, renderer.height, renderer.dpi) != (
-                width, height, figure.dpi):
-            renderer = self.renderer = PageRenderer(width, height, figure.dpi)
-        return renderer
+        self.renderer = renderer_for(self.renderer, figure)
+        return self.renderer
 
     def new_page(self, index: int, width_in: float, height_in: float, dpi: float) -> RendererPdf:
         self.pdf.newPage(width_in, height_in)
@@ -267,10 +280,7 @@ class PdfWriter:
         self.pdf.endStream()
 
     def encode_png(self, renderer: "PageRenderer", png, dpi: float) -> None:
-        # a copy: the renderer paints the next page meanwhile
-        self.encoded.append(self.encoder.submit(
-            mpl.image.imsave, png, np.array(renderer.buffer_rgba()), format="png",
-            origin="upper", dpi=dpi, pil_kwargs=self.png_kwargs))
+        self.encoded.append(encode_png(self.encoder, renderer, png, dpi, self.png_kwargs))
 
     def finish(self) -> None:
         """The pages in index order, the file's end; raises an error of a PNG's encoding."""

@@ -25,12 +25,13 @@ import signal
 import struct
 import threading
 
-import matplotlib as mpl
 import numpy as np
 from matplotlib.backend_bases import GraphicsContextBase
 from matplotlib.transforms import Affine2D, Bbox, TransformedPath
 
-from propdyn.reports.pages import PageRenderer, PdfWriter, make_page, needs_raster
+from propdyn.reports.pages import (
+    PdfWriter, encode_png, make_page, needs_raster, renderer_for,
+)
 
 # the graphics context's state that GraphicsContextBase.copy_properties copies, less clips
 GC_FIELDS = ("_alpha", "_forced_alpha", "_antialiased", "_capstyle", "_dashes", "_joinstyle",
@@ -336,19 +337,14 @@ class _WorkerPages:
         if in_pdf and needs_raster(figure):  # the PDF backend's own pass: in the parent
             self.send(("redo", index))
             return
-        width, height = figure.bbox.size
-        renderer = self.renderer
-        if renderer is None or (renderer.width, renderer.height, renderer.dpi) != (
-                width, height, figure.dpi):
-            renderer = self.renderer = PageRenderer(width, height, figure.dpi)
+        renderer = self.renderer = renderer_for(self.renderer, figure)
         recorder = PageRecorder() if in_pdf else None
         renderer.start_page(recorder)
         figure.draw(renderer)
         renderer.page = None
         if png is not None:
-            self.encoded.append((index, self.encoder.submit(
-                mpl.image.imsave, png, np.array(renderer.buffer_rgba()), format="png",
-                origin="upper", dpi=figure.dpi, pil_kwargs=self.png_kwargs)))
+            self.encoded.append((index, encode_png(self.encoder, renderer, png, figure.dpi,
+                                                   self.png_kwargs)))
         width_in, height_in = figure.get_size_inches()
         self.send(("page", index, (float(width_in), float(height_in), figure.dpi),
                    None if recorder is None else recorder.record()))
