@@ -38,8 +38,9 @@ from propdyn.engine.vec import cross, mtv, mv, solve_in_place
 # Each compiled (not inlined) call increments and decrements the reference count of every
 # array its arguments hold, about 50 for the model and the segment: the coupled body is
 # therefore written in `dynamics` itself, the roles that take many arrays inlined into it,
-# and slaved_dynamics calls its second form, `coupled`. (It was an inline="always" function: numba
-# deep-copied its IR into dynamics, 12 s of a 67 s cold compile of rocket-centrifugal.)
+# and slaved_dynamics calls its second form, `coupled`. (It was an inline="always" function,
+# whose IR numba deep-copied into dynamics and into the slaved copy: tests/engine on a fresh
+# cache 554 -> 322 s; a cold rocket-centrifugal unchanged within noise, bench/README.md.)
 # Tried and slower: one inlined copy run in a loop of passes (no gain), `dynamics` inlined
 # into the steppers (a cached DOP853 closed loop 1.9x slower, not understood;
 # bench/README.md).
