@@ -142,7 +142,23 @@ def mixed_pages(tmp_path, tag):
             (new_figure("last page"), None, True)]
 
 
-def test_two_processes_draw_the_same_report_as_one(tmp_path):
+def forked_pids(monkeypatch) -> list[int]:
+    """The pids of the workers save_pages forks (other children of this test process, e.g.
+    of earlier tests in the same pytest worker, are not theirs)."""
+    pids, fork = [], os.fork
+
+    def recorded():
+        pid = fork()
+        if pid:
+            pids.append(pid)
+        return pid
+
+    monkeypatch.setattr(os, "fork", recorded)
+    return pids
+
+
+def test_two_processes_draw_the_same_report_as_one(tmp_path, monkeypatch):
+    pids = forked_pids(monkeypatch)
     one = save_pages(mixed_pages(tmp_path, "one"), tmp_path / "one.pdf", metadata={},
                      png_kwargs={}, workers=1)
     two = save_pages(mixed_pages(tmp_path, "two"), tmp_path / "two.pdf", metadata={},
@@ -154,8 +170,9 @@ def test_two_processes_draw_the_same_report_as_one(tmp_path):
     streams = page_streams(tmp_path / "one.pdf")
     assert len(streams) == 4 and b"last page" not in streams[0]
     assert page_streams(tmp_path / "two.pdf") == streams  # the same pages, in order
+    assert len(pids) == 1
     with pytest.raises(ChildProcessError):  # the worker was waited for
-        os.waitpid(-1, os.WNOHANG)
+        os.waitpid(pids[0], os.WNOHANG)
 
 
 def test_a_page_the_worker_fails_is_drawn_here(tmp_path):
@@ -172,15 +189,17 @@ def test_a_page_the_worker_fails_is_drawn_here(tmp_path):
     assert len(page_streams(tmp_path / "r.pdf")) == 5
 
 
-def test_an_error_of_a_page_raises_here_and_the_worker_is_gone(tmp_path):
+def test_an_error_of_a_page_raises_here_and_the_worker_is_gone(tmp_path, monkeypatch):
+    pids = forked_pids(monkeypatch)
     def broken():
         raise ValueError("no such data")
 
     pages = [(new_figure(f"page {k}"), tmp_path / f"{k}.png", True) for k in range(4)]
     with pytest.raises(ValueError, match="no such data"):
         save_pages(pages + [broken], tmp_path / "r.pdf", metadata={}, png_kwargs={}, workers=2)
+    assert len(pids) == 1
     with pytest.raises(ChildProcessError):
-        os.waitpid(-1, os.WNOHANG)
+        os.waitpid(pids[0], os.WNOHANG)
 
 
 def test_one_process_while_another_thread_runs():
