@@ -9,6 +9,7 @@ import signal
 import stat
 import subprocess
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -260,27 +261,139 @@ def test_a_signal_while_the_kernels_compile_stops_at_once(tmp_path, signum):
     assert "Traceback" not in err and not partials(tmp_path)
 
 
+# A report is drawn in a second or two by two processes (reports/parallel_pages.py): between
+# the first PNG and the signal it could end whole (exit 0). The propdyn processes of the test
+# below get this sitecustomize: a process that has handed a PNG to its encoder waits until that
+# PNG is written, then sleeps, so the report cannot be complete when the signal comes. It only
+# delays: it catches nothing and installs no signal handler, so the signal meets propdyn's own
+# handling (raise_on_signals: Interrupted out of the sleep, where drawing would be; the forked
+# worker: SIG_DFL and its parent's SIGKILL) exactly as it meets a page being drawn.
+HOLD_AFTER_THE_FIRST_PNG = '''\
+"""Written by tests/cli/test_robust_run.py (HOLD_AFTER_THE_FIRST_PNG): after its first PNG a
+process draws nothing more; marks its steps beside this file; runs the sitecustomize it
+shadows, if any."""
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PATCHED = "propdyn.reports.pages"  # parallel_pages imports encode_png from it by name
+
+
+def _mark(step):
+    open(os.path.join(HERE, f"{step}-{os.getpid()}"), "w").close()
+
+
+def _then_hold(encode_png):
+    def encode_png_then_hold(*args, **kwargs):
+        from concurrent.futures import wait
+
+        written = encode_png(*args, **kwargs)
+        wait([written])  # the PNG whole on disk
+        _mark("held")
+        starter = os.getppid()
+        while os.getppid() == starter:  # until a signal ends it
+            time.sleep(0.05)
+        os._exit(1)  # orphaned (its starter killed): no process left behind
+    return encode_png_then_hold
+
+
+class _Patching:
+    """The module's own loader, then encode_png wrapped."""
+
+    def __init__(self, loader):
+        self.loader = loader
+
+    def __getattr__(self, name):
+        return getattr(self.loader, name)
+
+    def create_module(self, spec):
+        return self.loader.create_module(spec)
+
+    def exec_module(self, module):
+        self.loader.exec_module(module)
+        module.encode_png = _then_hold(module.encode_png)
+        _mark("patched")
+
+
+class _FindPages:
+    """Finds PATCHED as the finders after it do, with the patching loader."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != PATCHED:
+            return None
+        for finder in sys.meta_path:
+            if finder is not self and hasattr(finder, "find_spec"):
+                spec = finder.find_spec(name, path, target)
+                if spec is not None:
+                    spec.loader = _Patching(spec.loader)
+                    return spec
+        return None
+
+
+sys.meta_path.insert(0, _FindPages())
+
+
+def _chain():
+    from importlib.machinery import PathFinder
+    from importlib.util import module_from_spec
+
+    spec = PathFinder.find_spec("sitecustomize", [
+        entry for entry in sys.path if os.path.abspath(entry or os.curdir) != HERE])
+    if spec is not None:
+        spec.loader.exec_module(module_from_spec(spec))
+
+
+_chain()
+'''
+
+
+@pytest.fixture
+def held_after_the_first_png(tmp_path: Path) -> Iterator[tuple[dict, Path, list]]:
+    """(the environment of propdyn processes whose report stops after its first PNG, the
+    folder of their marks, a list for them: those still running at the end are killed)."""
+    folder = tmp_path / "hold"
+    folder.mkdir()
+    (folder / "sitecustomize.py").write_text(HOLD_AFTER_THE_FIRST_PNG, encoding="utf-8")
+    before = os.environ.get("PYTHONPATH")  # kept after it (this checkout, say)
+    env = {"PYTHONPATH": os.pathsep.join([str(folder), *([before] if before else [])])}
+    started: list[subprocess.Popen] = []
+    yield env, folder, started
+    for process in started:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+
+
+def wait_for_a_png(folder: Path, process: subprocess.Popen, timeout: float = 600) -> None:
+    deadline = time.monotonic() + timeout
+    while not list(folder.glob("*.png")):
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, "no PNG was written"
+        time.sleep(0.02)
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_while_drawing_the_report_removes_it_and_keeps_the_result(tmp_path, signum):
+def test_a_signal_while_drawing_the_report_removes_it_and_keeps_the_result(
+        tmp_path, signum, held_after_the_first_png):
+    env, marks, started = held_after_the_first_png
     (tmp_path / "rep").mkdir()
     (tmp_path / "rep" / "mine.txt").write_text("not the report's")
     process = start("run", "rocket-uniform", "-q", "-o", "out.h5", "--report", "rep",
-                    cwd=tmp_path)
-    deadline = time.monotonic() + 600
-    while not list((tmp_path / "rep").glob("*.png")):
-        assert process.poll() is None, process.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.02)
+                    cwd=tmp_path, env=env)
+    started.append(process)
+    wait_for_a_png(tmp_path / "rep", process)
     took, _, err = signal_and_wait(process, signum)
+    assert (marks / f"patched-{process.pid}").exists()  # held: it could not end first
     assert process.returncode == EXIT_OF[signum], err
     assert took.within(STOP_WITHIN), took
     assert "Traceback" not in err and "while drawing the report" in err
     assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == ["mine.txt"]
     assert stored(tmp_path / "out.h5")[0] == "complete"
-    again = start("report", "out.h5", "-o", "rep2", cwd=tmp_path)  # the report command too
-    while not list(tmp_path.glob("rep2/*.png")):
-        assert again.poll() is None, again.communicate()
-        time.sleep(0.02)
+    again = start("report", "out.h5", "-o", "rep2", cwd=tmp_path, env=env)  # the report command
+    started.append(again)
+    wait_for_a_png(tmp_path / "rep2", again)
     _, _, err = signal_and_wait(again, signum)
+    assert (marks / f"patched-{again.pid}").exists()
     assert again.returncode == EXIT_OF[signum] and "Traceback" not in err, err
     assert not (tmp_path / "rep2").exists()
