@@ -38,14 +38,18 @@ ENGINE_DIR = PACKAGE_DIR / "engine"
 # been timed on the machine itself.
 DEFAULT_COMPILE_SECONDS = 90.0
 COMPILE_TIMES_FILE = "compile-seconds.json"
+# the share of a whole cold compile that a model with a new combination of effector kinds
+# compiles when every kernel is cached otherwise (gps-slosh after rocket-centrifugal: TODO)
+NEW_FORMS_SHARE = 0.5
 
 # `@njit(...)` or `@numba.njit(...)` with cache=True, then (after other decorators) its def.
 _DECORATOR = re.compile(r"^@(?:numba\.)?n?jit\((?P<args>[^)]*)\)\s*(?:#.*)?$")
 _DEF = re.compile(r"^def\s+(?P<name>\w+)\s*\(")
-# `name = njit(...)(_second_form(other.py_func, "name"))`: another dispatcher of the same
-# function (dynamics.coupled), whose co_firstlineno is the other's
-_SECOND_FORM = re.compile(r"^(?P<name>\w+)\s*=\s*(?:numba\.)?n?jit\((?P<args>[^)]*)\)"
-                          r"\(_second_form\((?P<of>\w+)\.py_func")
+# `dynamics` is compiled in forms (engine/dynamics.py: _form), one per combination of the
+# effector kinds present and of the slaved passes, each cached under its own name and numba's
+# disambiguator the line of `def dynamics`
+FORMS_SOURCE = ENGINE_DIR / "dynamics.py"
+_FORMS_DEF = re.compile(r"^def dynamics\(", re.MULTILINE)
 _CALL = re.compile(r"(\w+)\(")
 _DEFINED = re.compile(r"^\s*def (\w+)\(", re.MULTILINE)
 
@@ -113,11 +117,6 @@ def engine_kernels(engine_dir: Path = ENGINE_DIR) -> list[Kernel]:
     kernels = []
     for path, text in texts.items():
         lines = text.splitlines()
-        second_forms = {}
-        for line in lines:
-            match = _SECOND_FORM.match(line)
-            if match is not None and "cache=True" in match["args"]:
-                second_forms[match["name"]] = match["of"]
         for i, line in enumerate(lines):
             match = _DECORATOR.match(line)
             if match is None or "cache=True" not in match["args"] or "inline" in match["args"]:
@@ -130,10 +129,24 @@ def engine_kernels(engine_dir: Path = ENGINE_DIR) -> list[Kernel]:
                     kernels.append(Kernel(path, found["name"], i + 1,
                                           calls.get(found["name"], 0) > 0))
                     break
-        of = {k.name: k for k in kernels if k.source == path}
-        kernels += [Kernel(path, name, of[other].first_line, calls.get(name, 0) > 0)
-                    for name, other in second_forms.items() if other in of]
     return kernels
+
+
+def dynamics_form(tanks: bool, thrusters: bool, pendulums: bool, slaved: bool = False) -> str:
+    """The name `dynamics` is compiled and cached under for these kinds (present or not) and
+    for the steppers (`dynamics_...`) or slaved_dynamics' passes (`slaved_...`)."""
+    kinds = [kind for kind, present in (("tanks", tanks), ("thrusters", thrusters),
+                                        ("pendulums", pendulums)) if present]
+    return f"{'slaved' if slaved else 'dynamics'}_{'_'.join(kinds) or 'rigid'}"
+
+
+def form_kernels(forms) -> list[Kernel]:
+    """The kernels of these forms of `dynamics`: (tanks, thrusters, pendulums, slaved) each."""
+    found = _FORMS_DEF.search(FORMS_SOURCE.read_text(encoding="utf-8"))
+    if found is None:
+        raise RuntimeError(f"no `def dynamics(` in {FORMS_SOURCE}")
+    line = FORMS_SOURCE.read_text(encoding="utf-8").count("\n", 0, found.start()) + 1
+    return [Kernel(FORMS_SOURCE, dynamics_form(*form), line) for form in dict.fromkeys(forms)]
 
 
 def _calls(texts) -> dict[str, int]:
@@ -202,12 +215,14 @@ class CacheStatus:
         return len(self.cached) + len(self.cold)
 
 
-def cache_status() -> CacheStatus:
-    """Which engine kernels numba would load from the cache, and which it would compile."""
+def cache_status(forms=()) -> CacheStatus:
+    """Which engine kernels numba would load from the cache, and which it would compile;
+    with the forms of `dynamics` given ((tanks, thrusters, pendulums, slaved) each: those
+    some scenarios need, form_kernels)."""
     cache_dir = numba_cache_dir()
     version, digests = _numba_version(), {}
     cached, cold = [], []
-    for kernel in (k for k in engine_kernels() if k.called):
+    for kernel in [k for k in engine_kernels() if k.called] + form_kernels(forms):
         (cached if _is_fresh(kernel, cache_dir, version, digests) else cold).append(kernel)
     return CacheStatus(cache_dir, cached, cold)
 
@@ -235,7 +250,9 @@ def record_compile_seconds(seconds: float, kernels: int) -> None:
 
 def estimated_compile_seconds(status: CacheStatus) -> float:
     """About how long compiling the cold kernels takes: per kernel, the last compile timed on
-    this machine (else the benchmark's figure), times the kernels still cold."""
+    this machine (else the benchmark's figure), times the kernels still cold. Nothing cold
+    but compiling: a model with a new combination of effector kinds, whose forms of
+    `dynamics` and whose steppers' specialisations for it compile (NEW_FORMS_SHARE)."""
     per_kernel = DEFAULT_COMPILE_SECONDS / max(status.total, 1)
     try:
         recorded = json.loads(_times_path().read_text(encoding="utf-8"))
@@ -243,4 +260,4 @@ def estimated_compile_seconds(status: CacheStatus) -> float:
             per_kernel = recorded["seconds"] / recorded["kernels"]
     except (OSError, ValueError, KeyError, TypeError):
         pass
-    return per_kernel * len(status.cold)
+    return per_kernel * (len(status.cold) or NEW_FORMS_SHARE * status.total)

@@ -153,6 +153,27 @@ def warmup_cases() -> list[tuple[str, list[str]]]:
     return cases
 
 
+def warmup_forms() -> list[tuple[bool, bool, bool, bool]]:
+    """The forms of `dynamics` the warm-up compiles: those of every built-in (its kinds of
+    effectors; the slaved passes of pointed burns, with or without [control])."""
+    from propdyn.engine.compile import compile_model
+    from propdyn.scenarios.load import load_scenario
+
+    forms = []
+    for name in dict.fromkeys(name for name, _ in warmup_cases()):
+        loaded = load_scenario(name)
+        model_forms = compile_model(loaded.scenario, source=loaded.source).dynamics_forms
+        forms += model_forms
+        if loaded.scenario.control is not None and _has_pointed_burns(loaded.scenario):
+            forms.append((*model_forms[0][:3], True))  # _warm_prescribed_pointing's
+    return list(dict.fromkeys(forms))
+
+
+def _has_pointed_burns(scenario) -> bool:
+    return any(burn.attitude is not None or burn.direction_N is not None
+               for burn in scenario.burn)
+
+
 def warm_kernels() -> int:
     """Run every warm-up case (compiling what is not cached); the number of cases run."""
     from propdyn.engine.simulate import compile_model, simulate
@@ -162,9 +183,7 @@ def warm_kernels() -> int:
     for name, overrides in cases:
         loaded = load_scenario(name, overrides)
         simulate(compile_model(loaded.scenario, source=loaded.source))
-        if loaded.scenario.control is not None and any(
-                burn.attitude is not None or burn.direction_N is not None
-                for burn in loaded.scenario.burn):
+        if loaded.scenario.control is not None and _has_pointed_burns(loaded.scenario):
             _warm_prescribed_pointing(loaded)
     return len(cases)
 
@@ -184,7 +203,7 @@ def _warm_prescribed_pointing(loaded) -> None:
 def dask_setup(worker=None) -> None:
     """`dask worker ... --preload propdyn.cli.warmup`: the worker warms the kernels on its
     machine's cache before it takes runs (nothing to do when that cache is warm)."""
-    if _jit_cache.cache_status().is_cold:
+    if _jit_cache.cache_status(warmup_forms()).is_cold:
         warm_kernels()
 
 
@@ -193,7 +212,8 @@ def warmup(
                                help="Only say whether the cache is warm: exit 0 if so, 1 if not."),
 ) -> None:
     """Compile every numerical kernel into the cache now (CI images, cluster nodes)."""
-    before = _jit_cache.cache_status()
+    forms = warmup_forms()
+    before = _jit_cache.cache_status(forms)
     where = before.cache_dir if before.cache_dir is not None else "__pycache__ beside the sources"
     typer.echo(f"kernel cache: {where}")
     typer.echo(f"before: {len(before.cached)} of {before.total} kernels cached")
@@ -203,7 +223,7 @@ def warmup(
     with CompileNotice(listen=True) as notice:
         cases = warm_kernels()
     elapsed = time.perf_counter() - started
-    after = _jit_cache.cache_status()
+    after = _jit_cache.cache_status(forms)
     newly = len(before.cold) - len(after.cold)
     if newly > 0 and notice.seconds > 0:  # the notice's estimate, next time
         _jit_cache.record_compile_seconds(notice.seconds, newly)

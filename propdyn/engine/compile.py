@@ -18,8 +18,8 @@ from propdyn.engine.effectors.pressurisation import pressure_params
 from propdyn.engine.flight_software.spec import FlightSoftwareSpec, compile_flight_software
 from propdyn.engine.model import (
     GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, MASS_MODELS, GravityParams, HubParams, KernelModel,
-    PendulumParams, Segment, StateLayout, TankParams, ThrusterParams, new_workspace,
-    nozzle_disc_moment,
+    PendulumParams, Segment, StateLayout, TankParams, ThrusterParams, kinds_present,
+    new_workspace, nozzle_disc_moment,
 )
 from propdyn.engine.orbits import Elements, elements_to_rv
 from propdyn.engine.schedule import Burn, ValveSwitch
@@ -47,6 +47,15 @@ class CompiledModel:
     flight_software: FlightSoftwareSpec | None = None  # [control] and pointed burns
     mixture: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (n_thr,)
     leak_start: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n_thr,) inf: none
+
+    @property
+    def dynamics_forms(self) -> list[tuple[bool, bool, bool, bool]]:
+        """The forms of `dynamics` its run compiles: (tanks, thrusters, pendulums present,
+        slaved passes) each (engine/dynamics._form, propdyn._jit_cache.form_kernels)."""
+        kinds = tuple(kind is not None for kind in self.kernel.kinds)
+        spec = self.flight_software
+        slaved = spec is not None and spec.law is None and bool(spec.pointings)
+        return [(*kinds, False)] + ([(*kinds, True)] if slaved else [])
 
 
 def _vec(v) -> np.ndarray:
@@ -285,7 +294,8 @@ def compile_model(scenario, source: str | None = None) -> CompiledModel:
         hub=HubParams(float(hub.mass), _vec(hub.r_BcB_B), _mat(hub.inertia_Bc_B)),
         gravity=grav, tanks=_tanks(tanks, pend), thrusters=thr, pendulums=pend,
         pressure=pressure_params(**_tank_gas(tanks), **perf),
-        mass_model=MASS_MODELS[sim.mass_model], at=layout.offsets())
+        mass_model=MASS_MODELS[sim.mass_model], at=layout.offsets(),
+        kinds=kinds_present(len(tanks), len(thr_names), len(pendulums)))
 
     initial = scenario.initial
     r0, v0 = _initial_translation(initial, grav.mu)

@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from propdyn.engine.effectors.hub import O, X
 from propdyn.engine.effectors.thrusters import full_thrusts
@@ -35,7 +36,7 @@ from propdyn.engine.gnc.compiled_tick import (
     N_SPELLS, N_TICKS, SPELL_CAPACITY, TICK_UNDEFINED, ideal_torque, needs_acceleration,
     segment_throttles, tick,
 )
-from propdyn.engine.model import Segment
+from propdyn.engine.model import Segment, present_in
 from propdyn.engine.effectors.pressurisation import EVENT_EMPTY, next_tank_event
 from propdyn.engine.stepping.dop853 import dop853_segment
 from propdyn.engine.stepping.rk4 import rk4_segment
@@ -103,9 +104,23 @@ def segment_between(t0, t1, base, law, busy, fsw):
 def time_to_first_empty(seg, x, m, empty, horizon):
     """(tau, tank, kind) of the first tank to run dry or lock up within `horizon` of
     seg.t0, else (inf, -1, -1) (effectors/pressurisation.next_tank_event)."""
-    return next_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,
-                           x[m.at.i_tank:m.at.i_tank + m.tanks.n].copy(), m.pressure,
-                           m.thrusters, empty, horizon)
+    return _tank_events(seg, x, m, empty, horizon)
+
+
+def _tank_events(seg, x, m, empty, horizon):
+    """next_tank_event of the model's tanks; no code in the kernels of a model without."""
+
+
+@overload(_tank_events, inline="always")
+def _tank_events_for(seg, x, m, empty, horizon):
+    if not present_in(m)[0]:
+        return lambda seg, x, m, empty, horizon: (np.inf, np.int64(-1), np.int64(-1))
+
+    def events(seg, x, m, empty, horizon):
+        return next_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,
+                               x[m.at.i_tank:m.at.i_tank + m.tanks.n].copy(), m.pressure,
+                               m.thrusters, empty, horizon)
+    return events
 
 
 @njit(cache=True)

@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
+from propdyn._jit_cache import dynamics_form
 from propdyn.engine.effectors import (
     flow_lines, gravity, hub, pendulums, pointing, pressurisation, tanks, thrusters,
 )
@@ -31,20 +32,23 @@ from propdyn.engine.effectors.pointing import (
     SLAVE_DT, slaved_attitude,
 )
 from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_to_dcm
-from propdyn.engine.model import MASS_MODEL_FULL
+from propdyn.engine.model import MASS_MODEL_FULL, present_in
 from propdyn.engine.vec import cross, mtv, mv, solve_in_place
+
+
+# The kinds a form of `dynamics` is compiled with: its own globals (numba prunes a branch on
+# a global constant before typing), set by `_form`; these module values are never compiled.
+TANKS = THRUSTERS = PENDULUMS = True
 
 
 # Each compiled (not inlined) call increments and decrements the reference count of every
 # array its arguments hold, about 50 for the model and the segment: the coupled body is
-# therefore written in `dynamics` itself, the roles that take many arrays inlined into it,
-# and slaved_dynamics calls its second form, `coupled`. (It was an inline="always" function,
-# whose IR numba deep-copied into dynamics and into the slaved copy: tests/engine on a fresh
-# cache 554 -> 322 s; a cold rocket-centrifugal unchanged within noise, bench/README.md.)
-# Tried and slower: one inlined copy run in a loop of passes (no gain), `dynamics` inlined
-# into the steppers (a cached DOP853 closed loop 1.9x slower, not understood;
-# bench/README.md).
-@njit(cache=True)
+# therefore written in `dynamics` itself, the roles that take many arrays inlined into it.
+# (It was an inline="always" function, whose IR numba deep-copied into dynamics and into the
+# slaved copy: tests/engine on a fresh cache 554 -> 322 s; a cold rocket-centrifugal
+# unchanged within noise, bench/README.md.) Tried and slower: one inlined copy run in a loop
+# of passes (no gain), `dynamics` inlined into the steppers (a cached DOP853 closed loop 1.9x
+# slower, not understood; bench/README.md).
 def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
     """xdot = f(t, x); when `want_out`, also fill the diagnostics row `out` (layout.py).
     In a burn with prescribed pointing (seg.point_mode) the attitude is slaved to the
@@ -52,8 +56,11 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
     slaved_dynamics' own passes give `omegadot_in` and `aux`: omegadot is then
     `omegadot_in` (the attitude is slaved) and `aux` receives what it needs
     (effectors/pointing.py). Whether they are given is decided when compiling (numba
-    prunes a branch on an argument that is None): the steppers' form has the free body
-    only; the form with both is `coupled`, compiled only for runs with pointed burns."""
+    prunes a branch on an argument that is None).
+
+    Compiled code calls one of its forms (`_forms`): one per combination of the kinds with
+    instances (m.kinds) and of the slaved passes, each without the code of what it does not
+    have (TANKS, THRUSTERS, PENDULUMS are the form's constants)."""
     if omegadot_in is None:
         if seg.point_mode != POINT_FREE:
             _slaved(t, x, m, seg, xdot, out, want_out, omegadot_in)
@@ -63,30 +70,28 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
     fl, td, pd, gd, mp, system = w.fl, w.td, w.pd, w.gas, w.mp, w.system  # filled in place
     body = Body(x[X.omega_BN_B:X.omega_BN_B + 3], mrp_to_dcm(x[X.sigma_BN:X.sigma_BN + 3]),
                 m.mass_model == MASS_MODEL_FULL)
-    # (a kind with no instance is skipped: each array a call passes costs a reference count)
-    if tk.n and (thr.pressure_fed or want_out):
+    if TANKS and (thr.pressure_fed or want_out):
         pressurisation.fill_gas(x, m.pressure, at, gd)  # tank gas from the masses (issue 16)
-    if thr.n:
+    if THRUSTERS:
         thrusters.state(t, thr, m.pressure, seg.t0, seg.thr_a, seg.thr_b, A, fl, gd)  # outflows
-    if tk.n:
+    if TANKS:
         tanks.state(x, tk, at, A, fl, td)  # fuel bodies
-    if pend.n:
+    if PENDULUMS:
         pendulums.state(x, pend, at, P_B, td, pd)  # slosh masses
-    flows = thr.n > 0 and tk.n > 0
 
     # mass properties: the rigid effectors' terms follow from their sums (contract.py)
     zero_sums(mp, system)
     hub.mass_properties(hb, mp)
-    if tk.n:
+    if TANKS:
         tanks.mass_properties(tk, td, body, mp)
     rigid_terms(mp, body, system)
     # the other effectors' own terms of the coupled system
-    if pend.n:
+    if PENDULUMS:
         pendulums.coupled_terms(x, pend, at, P_B, pd, body, system)
         pendulums.mass_properties(x, pend, at, P_B, pd, mp)
-    if flows:
+    if TANKS and THRUSTERS:
         flow_lines.coupled_terms(tk, pend, thr, A, fl, td, pd, body, system)
-    if thr.n:
+    if THRUSTERS:
         thrusters.coupled_terms(thr, fl, body, system)
     hub.held_commands(seg.force_B, seg.torque_B, system)
 
@@ -98,51 +103,72 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
     m_sc = mp.s[M]
     g_N, r_CN_N = gravity.at_centre_of_mass(m.gravity, x[X.r_BN_N:X.r_BN_N + 3], body.BN,
                                             mp.v[Q], m_sc)
-    if aux is not None:
+    if THRUSTERS and aux is not None:
         pointing.record(thr, fl, m_sc, mp.s[MDOT], r_CN_N, aux)
 
     hub.derivatives(x, body, sol, g_N, xdot)
-    if tk.n:
+    if TANKS:
         tanks.derivatives(tk, at, td, xdot)
-    if pend.n:
+    if PENDULUMS:
         pendulums.derivatives(x, pend, at, pd, td, sol, xdot)
-    thrusters.derivatives(x, thr, at, fl, body, m_sc, xdot)  # zeroes the exhaust block
+    if THRUSTERS:
+        thrusters.derivatives(x, thr, at, fl, body, m_sc, xdot)  # zeroes the exhaust block
+    else:
+        xdot[at.i_exh:at.n_state] = 0.0  # the exhaust bookkeeping: nothing leaves
 
     if want_out:
         mom = w.mom
         zero_momenta(mom)
         hub.momentum(hb, body, mom)
-        if tk.n:
+        if TANKS:
             tanks.momentum(tk, td, body, mom)
-        if pend.n:
+        if PENDULUMS:
             pendulums.momentum(x, pend, at, P_B, pd, body, mom)
-        if flows:
+        if TANKS and THRUSTERS:
             flow_lines.momentum(tk, pend, thr, A, fl, td, pd, mom)
-        X_B = thrusters.outflow_moment(thr, fl, mp.v[Q] / m_sc)
+        X_B = thrusters.outflow_moment(thr, fl, mp.v[Q] / m_sc) if THRUSTERS else np.zeros(3)
         P_exh, H_exh = thrusters.exhaust_momenta(x, at)
         hub.outputs(x, body, mp, mom, X_B, r_CN_N, gravity.potential_per_mass(m.gravity, r_CN_N),
                     P_exh, H_exh, out)
-        tanks.outputs(x, tk, at, td, gd, out)
-        thrusters.outputs(x, thr, at, fl, A, gd, out)
-        pendulums.outputs(x, pend, at, pd, out)
+        if TANKS:
+            tanks.outputs(x, tk, at, td, gd, out)
+        if THRUSTERS:
+            thrusters.outputs(x, thr, at, fl, A, gd, out)
+        if PENDULUMS:
+            pendulums.outputs(x, pend, at, pd, out)
         if aux is None:
             pointing.outputs(at, xdot, False, out)  # (aux unused: any float array)
         else:
             pointing.outputs(at, aux, True, out)
 
 
-def _second_form(function, name: str):
-    """The same Python function under another name, for a dispatcher of its own."""
-    copy = pytypes.FunctionType(function.__code__, function.__globals__, name,
-                                function.__defaults__, function.__closure__)
-    copy.__qualname__, copy.__doc__ = name, function.__doc__
-    return copy
+_FORMS: dict[tuple[tuple[bool, bool, bool], bool], pytypes.FunctionType] = {}
 
 
-# slaved_dynamics' passes: `dynamics` with omegadot_in and aux, in a dispatcher of its own (a
-# call from slaved_dynamics to `dynamics` itself, while dynamics compiles, is typed as a
-# recursive call, which numba's cache does not link: that kernel crashed once loaded)
-coupled = njit(cache=True)(_second_form(dynamics.py_func, "coupled"))
+def _form(kinds: tuple[bool, bool, bool], slaved: bool) -> pytypes.FunctionType:
+    """`dynamics`' Python function with the kinds (tanks, thrusters, pendulums present) as
+    constants of globals of its own, under a name of its own (numba caches a function by its
+    name: one entry per form, propdyn._jit_cache.dynamics_form)."""
+    key = (kinds, slaved)
+    if key not in _FORMS:
+        constants = dict(zip(("TANKS", "THRUSTERS", "PENDULUMS"), kinds))
+        name = dynamics_form(*kinds, slaved=slaved)
+        form = pytypes.FunctionType(dynamics.__code__, {**dynamics.__globals__, **constants},
+                                    name, dynamics.__defaults__)
+        form.__qualname__, form.__doc__ = name, dynamics.__doc__
+        _FORMS[key] = form
+    return _FORMS[key]
+
+
+@overload(dynamics, jit_options={"cache": True})
+def _forms(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
+    """The form for m's kinds (model.Kinds: a kind is absent when its type is None) and for
+    the steppers (omegadot_in not given) or slaved_dynamics' passes (given): a dispatcher of
+    its own for each, so that slaved_dynamics calling `dynamics` is no recursive call (which
+    numba's cache does not link: that kernel crashed once loaded)."""
+    given = omegadot_in is not None and not isinstance(omegadot_in,
+                                                       (types.NoneType, types.Omitted))
+    return _form(present_in(m), given)
 
 
 def _slaved(t, x, m, seg, xdot, out, want_out, omegadot_in):
@@ -153,9 +179,9 @@ def _slaved(t, x, m, seg, xdot, out, want_out, omegadot_in):
 @overload(_slaved, jit_options={"cache": True})
 def _slaved_for(t, x, m, seg, xdot, out, want_out, omegadot_in):
     if not isinstance(omegadot_in, (types.NoneType, types.Omitted)):
-        # `coupled`, slaved_dynamics' own form, never takes this branch; typed as nothing so
-        # that no compile path of it can reach slaved_dynamics again (a recursive call,
-        # which numba's cache cannot link)
+        # slaved_dynamics' own forms never take this branch; typed as nothing so that no
+        # compile path of them can reach slaved_dynamics again (a recursive call, which
+        # numba's cache cannot link)
         def given(t, x, m, seg, xdot, out, want_out, omegadot_in):
             pass
         return given
@@ -190,14 +216,14 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
     if seg.point_mode == POINT_FIXED:
         y[sig:sig + 3] = dcm_to_mrp(seg.point_R)
         y[om:om + 3] = 0.0
-        coupled(t, y, m, seg, xdot, out, want_out, np.zeros(3), aux)
+        dynamics(t, y, m, seg, xdot, out, want_out, np.zeros(3), aux)
     else:
         r, v = x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3]
         g_B = gravity_acceleration(g.model, g.mu, g.j2, g.r_eq, r)
         BN, w_N = slaved_attitude(x, seg, g_B)
         y[sig:sig + 3] = dcm_to_mrp(BN)
         y[om:om + 3] = mv(BN, w_N)
-        coupled(t, y, m, seg, xdot, out, np.bool_(False), np.zeros(3), aux)
+        dynamics(t, y, m, seg, xdot, out, np.bool_(False), np.zeros(3), aux)
         a_N = xdot[X.v_BN_N:X.v_BN_N + 3].copy()
         BN, w_N = slaved_attitude(x, seg, a_N)
         w_B = mv(BN, w_N)
@@ -216,7 +242,7 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
         y[sig:sig + 3] = dcm_to_mrp(BN)
         y[om:om + 3] = w_B
         aux[:] = 0.0
-        coupled(t, y, m, seg, xdot, out, want_out, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
+        dynamics(t, y, m, seg, xdot, out, want_out, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
     for a in range(3):
         xdot[sig + a] = 0.0
         xdot[om + a] = 0.0

@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import types
 
 from propdyn.engine.effectors import hub, pendulums, pointing, pressurisation, tanks, thrusters
 from propdyn.engine.effectors.contract import (
@@ -36,6 +37,27 @@ MASS_MODEL_FULL, MASS_MODEL_QUASI_STATIC = 0, 1
 MASS_MODELS = {"full": MASS_MODEL_FULL, "quasi-static": MASS_MODEL_QUASI_STATIC}
 
 
+class Kinds(NamedTuple):
+    """Which effector kinds have instances, said by the type numba sees: True, or None for a
+    kind the scenario has none of. `dynamics` is compiled once per combination, without the
+    code of the absent kinds (dynamics._forms; issue 12, compile time)."""
+
+    tanks: bool | None = True
+    thrusters: bool | None = True  # leaks are nozzles too
+    pendulums: bool | None = True
+
+
+def kinds_present(n_tank: int, n_thr: int, n_pend: int) -> Kinds:
+    return Kinds(True if n_tank else None, True if n_thr else None, True if n_pend else None)
+
+
+def present_in(model_type) -> tuple[bool, bool, bool]:
+    """In an @overload, from the numba type of a KernelModel: (tanks, thrusters, pendulums),
+    whether each kind has instances."""
+    kinds = model_type.types[model_type.fields.index("kinds")]
+    return tuple(not isinstance(k, types.NoneType) for k in kinds.types)
+
+
 class KernelModel(NamedTuple):
     hub: HubParams
     gravity: GravityParams  # of the central body, evaluated at the centre of mass C
@@ -45,6 +67,7 @@ class KernelModel(NamedTuple):
     pressure: PressureParams  # tank gas and feed performance (issue 16), read by its roles only
     mass_model: int
     at: Offsets  # where each block starts (model_layout)
+    kinds: Kinds = Kinds()  # the kinds with instances (compile.py: kinds_present)
 
     # Python-side shorthands (the kernels read m.tanks.n, m.at.i_tank)
     @property

@@ -115,6 +115,8 @@ class _Run:
                         horizon: float) -> tuple[float, int, int]:
         """(tau, tank, kind): the first tank to run dry or lock up within `horizon`."""
         k = self.model.kernel
+        if not k.tanks.n:
+            return np.inf, -1, -1  # (next_tank_event is then never compiled)
         return next_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,
                                x[self.model.layout.tanks].copy(), k.pressure, k.thrusters,
                                self.empty, horizon)

@@ -164,6 +164,10 @@ def test_estimate_scales_the_time_recorded_here(tmp_path, monkeypatch):
                                     / len(kernels))
     _jit_cache.record_compile_seconds(60.0, 30)
     assert _jit_cache.estimated_compile_seconds(status) == pytest.approx(2.0 * (len(kernels) - 10))
+    # every kernel cached, yet compiling: a new combination of effector kinds (its forms)
+    warm = _jit_cache.CacheStatus(None, kernels, [])
+    assert _jit_cache.estimated_compile_seconds(warm) == pytest.approx(
+        2.0 * _jit_cache.NEW_FORMS_SHARE * len(kernels))
 
 
 # ----------------------------------------------------------------------------- the notice
@@ -228,7 +232,7 @@ def test_no_notice_and_no_numba_import_when_warm(tmp_path, monkeypatch):
 
     kernels = _jit_cache.engine_kernels()
     monkeypatch.setattr(_jit_cache, "cache_status",
-                        lambda: _jit_cache.CacheStatus(None, kernels, []))
+                        lambda forms=(): _jit_cache.CacheStatus(None, kernels, []))
     with warmup.CompileNotice() as notice:
         pass
     assert notice._listener is None and notice.compiled == 0
@@ -256,11 +260,11 @@ def test_dask_preload_warms_only_a_cold_cache(monkeypatch):
     calls = []
     monkeypatch.setattr(warmup, "warm_kernels", lambda: calls.append(1))
     monkeypatch.setattr(_jit_cache, "cache_status",
-                        lambda: _jit_cache.CacheStatus(None, kernels, []))
+                        lambda forms=(): _jit_cache.CacheStatus(None, kernels, []))
     warmup.dask_setup(worker=None)
     assert calls == []
     monkeypatch.setattr(_jit_cache, "cache_status",
-                        lambda: _jit_cache.CacheStatus(None, [], kernels))
+                        lambda forms=(): _jit_cache.CacheStatus(None, [], kernels))
     warmup.dask_setup(worker=None)
     assert calls == [1]
 
@@ -282,8 +286,12 @@ def test_two_concurrent_warmups_of_one_empty_cache_then_nothing_compiles(tmp_pat
     assert piped.returncode == 0, err
     assert on_terminal.count("compiling numerical kernels, once, about ") == 1
     assert "compiling numerical kernels" not in err + out  # not in a pipe
+    from propdyn.cli.warmup import warmup_forms
+
+    total = _jit_cache.cache_status(warmup_forms()).total  # with the built-ins' dynamics forms
+    assert total > _jit_cache.cache_status().total
     for text in (out, on_terminal):
-        assert "after: {0} of {0} kernels cached".format(_jit_cache.cache_status().total) in text
+        assert "after: {0} of {0} kernels cached".format(total) in text
     again = subprocess.run([console_script(), "warmup"], env=env, cwd=tmp_path,
                            capture_output=True, text=True, timeout=900)
     assert again.returncode == 0, again.stderr

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from propdyn.engine.effectors.hub import O, X
 from propdyn.engine.effectors.pendulums import SWITCH_THETA, Y, frame_switch
 from propdyn.engine.gnc.mrp import short_in_place
+from propdyn.engine.model import present_in
 
 PENDULUM_SWITCH_LIMIT = SWITCH_THETA  # seed 002: switch the pendulum frame past |theta| = pi/4
 
@@ -59,19 +61,33 @@ def apply_coordinate_switches(y, m, seg, switch_limit, counters):
     if shadow_if_long(y):  # eq. 66: same attitude, short set
         counters[3] += 1
         switched = True
-    n = 0
-    if m.pendulums.n:  # seed 002 eqs. 73-74
-        n = switch_frames(y, m.pendulums.n, m.at.i_pend, m.pendulums.length, seg.pend_P_B,
-                          switch_limit)
+    n = _pendulum_switches(y, m, seg, switch_limit)  # seed 002 eqs. 73-74
     if n:
         counters[4] += n
         switched = True
     return switched
 
 
+def _pendulum_switches(y, m, seg, switch_limit):
+    """switch_frames for the model's pendulums; no code in the kernels of a model without."""
+
+
+@overload(_pendulum_switches, inline="always")
+def _pendulum_switches_for(y, m, seg, switch_limit):
+    if not present_in(m)[2]:
+        return lambda y, m, seg, switch_limit: 0
+
+    def switch(y, m, seg, switch_limit):
+        return switch_frames(y, m.pendulums.n, m.at.i_pend, m.pendulums.length, seg.pend_P_B,
+                             switch_limit)
+    return switch
+
+
 def switch_pendulum_frames(y: np.ndarray, m, seg) -> int:
     """switch_frames for the model m and segment seg, from Python (simulate, at a
     segment's end): the number of switches."""
+    if not m.pendulums.n:
+        return 0  # (switch_frames is then never compiled)
     return switch_frames(y, m.pendulums.n, m.at.i_pend, m.pendulums.length, seg.pend_P_B,
                          PENDULUM_SWITCH_LIMIT)
 
