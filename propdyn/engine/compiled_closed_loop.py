@@ -45,6 +45,7 @@ from propdyn.engine.stepping.segment import (
     sample_row,
 )
 from propdyn.engine.stepping.switches import PENDULUM_SWITCH_LIMIT
+from propdyn.engine.vec import put
 
 TANK_EMPTY = 5  # stopped exactly where tank `tank` runs dry (after stepping.segment's codes)
 LOCK_UP = 8  # stopped exactly where tank `tank`'s regulator locks up (issue 16; after
@@ -187,11 +188,11 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
             ticked = True
             if n_rows > 0 and sample_times[n_rows - 1] == t:
                 sample_row(t, x, m, after, buffer[n_rows - 1])
-                held[n_rows - 1] = fsw.row
+                put(held[n_rows - 1], 0, fsw.row)
             elif k < samples.size and samples[k] == t and n_rows < n_buf:
                 sample_row(t, x, m, after, buffer[n_rows])
                 sample_times[n_rows] = t
-                held[n_rows] = fsw.row
+                put(held[n_rows], 0, fsw.row)
                 n_rows += 1
                 k += 1
         if resuming:  # the segment interrupted on the last call, exactly as it was
@@ -226,7 +227,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
                 t, x, t_stop, stepper.step, m, seg, visible, k, buffer, n_rows, sample_times,
                 switch_limit, counters, left, carry)
         for r in range(n0, n_rows):
-            held[r] = fsw.row
+            put(held[r], 0, fsw.row)
         if (st == REACHED_END and counters[1] - steps0 == 1 and counters[2] == rejected0
                 and t_stop - t0 < h0):
             h = max(h, h0)  # one step, cut short by the corner and accepted: h0 still holds

@@ -125,6 +125,23 @@ def add3(out, o, s, v0, v1, v2):
 
 
 @njit(cache=True, inline="always")
+def put(dst, o, src):
+    """dst[o:o+len(src)] = src for a 1-d src, element by element. numba compiles, for every
+    slice assignment from an array, a shape check whose error path formats both shapes
+    (issue 12: some 4 s of a cold compile); this loop needs none (the sizes match by
+    construction wherever it is used)."""
+    for i in range(len(src)):
+        dst[o + i] = src[i]
+
+
+@njit(cache=True, inline="always")
+def add_into(dst, o, src):
+    """dst[o:o+len(src)] += src for a 1-d src (see put)."""
+    for i in range(len(src)):
+        dst[o + i] += src[i]
+
+
+@njit(cache=True, inline="always")
 def tmv(A, v0, v1, v2):
     """A v for a 3x3 array A and a vector given by its components."""
     return (A[0, 0] * v0 + A[0, 1] * v1 + A[0, 2] * v2,

@@ -31,7 +31,9 @@ def gravity_acceleration(model, mu, j2, r_eq, r_N):
         return g
     r2 = r_N @ r_N
     r = np.sqrt(r2)
-    g[:] = -mu / (r2 * r) * r_N
+    s = -mu / (r2 * r)
+    for a in range(3):
+        g[a] = s * r_N[a]
     if model == GRAVITY_J2:
         z2 = r_N[2] * r_N[2] / r2
         k = -1.5 * j2 * mu * r_eq * r_eq / (r2 * r2 * r)

@@ -15,7 +15,7 @@ from numba import njit
 from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP
 from propdyn.engine.gnc.mrp import mrp_kinematics
 from propdyn.engine.layout import Field, Kind, field_offsets
-from propdyn.engine.vec import add3, cross, mtv, mv, skew_sq_T, tmtv
+from propdyn.engine.vec import add3, add_into, cross, mtv, mv, put, skew_sq_T, tmtv
 
 STATE = (
     Field("r_BN_N", (3,), "m", "position of body origin B from N, inertial frame"),
@@ -86,8 +86,8 @@ def mass_properties(hub, mp):
 def momentum(hub, body, mom):
     """v_rel = omega x r_Bc: P += m v_rel, H += I_B omega, T += omega . I_B omega / 2."""
     Ih_w = mv(_inertia_about_B(hub), body.omega)
-    mom.P[:] += hub.mass * cross(body.omega, hub.r_BcB_B)
-    mom.H[:] += Ih_w
+    add_into(mom.P, 0, hub.mass * cross(body.omega, hub.r_BcB_B))
+    add_into(mom.H, 0, Ih_w)
     mom.T[0] += 0.5 * (body.omega @ Ih_w)
 
 
@@ -109,7 +109,7 @@ def derivatives(x, body, sol, g_N, xdot):
     xdot[X.v_BN_N] = a0 + g_N[0]
     xdot[X.v_BN_N + 1] = a1 + g_N[1]
     xdot[X.v_BN_N + 2] = a2 + g_N[2]
-    xdot[X.sigma_BN:X.sigma_BN + 3] = mrp_kinematics(x[X.sigma_BN:X.sigma_BN + 3], body.omega)
+    put(xdot, X.sigma_BN, mrp_kinematics(x[X.sigma_BN:X.sigma_BN + 3], body.omega))
 
 
 @njit(cache=True)
@@ -142,21 +142,19 @@ def outputs(x, body, mp, mom, X_B, r_CN_N, U_per_mass, exhaust_P, exhaust_H, out
     H_orb = m_sc * cross(r_CN_N, v_CN_N)
     H_N = H_orb + mtv(BN, H_Bc) + cross(r_B_N, X_N)  # = H_orb + H_rot_N + r_C x X_N
 
-    out[O.r_BN_N:O.omega_BN_B + 3] = x[X.r_BN_N:X.omega_BN_B + 3]
-    out[O.r_CN_N:O.r_CN_N + 3] = r_CN_N
-    out[O.v_CN_N:O.v_CN_N + 3] = v_CN_N
+    put(out, O.r_BN_N, x[X.r_BN_N:X.omega_BN_B + 3])
+    put(out, O.r_CN_N, r_CN_N)
+    put(out, O.v_CN_N, v_CN_N)
     out[O.mass] = m_sc
-    out[O.r_CB_B:O.r_CB_B + 3] = c
-    out[O.inertia_C_B:O.inertia_C_B + 9] = I_C.ravel()
+    put(out, O.r_CB_B, c)
+    put(out, O.inertia_C_B, I_C.ravel())
     out[O.conserved_orbital_energy] = T_orb + m_sc * U_per_mass  # Basilisk totOrbEnergy
     out[O.conserved_rotational_energy] = T_rot
-    out[O.conserved_orbital_angular_momentum_N:O.conserved_orbital_angular_momentum_N + 3] = H_orb
-    o = O.conserved_rotational_angular_momentum_C_N
-    out[o:o + 3] = H_rot_N
-    o = O.conserved_linear_momentum_N
-    out[o:o + 3] = m_sc * v_CN_N + X_N  # everything inside the spacecraft, flow included
-    o = O.conserved_angular_momentum_N
-    out[o:o + 3] = H_N  # about N
-    out[O.exhaust_linear_momentum_N:O.exhaust_linear_momentum_N + 3] = exhaust_P
-    out[O.exhaust_angular_momentum_N:O.exhaust_angular_momentum_N + 3] = exhaust_H
+    put(out, O.conserved_orbital_angular_momentum_N, H_orb)
+    put(out, O.conserved_rotational_angular_momentum_C_N, H_rot_N)
+    # everything inside the spacecraft, flow included:
+    put(out, O.conserved_linear_momentum_N, m_sc * v_CN_N + X_N)
+    put(out, O.conserved_angular_momentum_N, H_N)  # about N
+    put(out, O.exhaust_linear_momentum_N, exhaust_P)
+    put(out, O.exhaust_angular_momentum_N, exhaust_H)
     out[O.mass_rate] = mp.s[MDOT]

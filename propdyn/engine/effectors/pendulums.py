@@ -70,7 +70,7 @@ from numba import njit
 from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP
 from propdyn.engine.effectors.tanks import TK_MASS, TK_MDDOT, TK_MDOT
 from propdyn.engine.layout import Field, Kind, field_offsets
-from propdyn.engine.vec import cross as _cross
+from propdyn.engine.vec import cross as _cross, put
 
 COEF_SIZE = 14  # a_phi(3), b_phi(3), c_phi, a_theta(3), b_theta(3), c_theta
 SWITCH_THETA = np.pi / 4.0  # seed, "Reference system change": switch when |theta| reaches pi/4
@@ -289,9 +289,10 @@ def frame_switch(y4, length, P_B):
     """
     e, u_phi, u_theta = pendulum_basis(y4, P_B)
     new_P = np.empty((3, 3))
-    new_P[0] = e
-    new_P[1] = u_phi
-    new_P[2] = -u_theta
+    for a in range(3):
+        new_P[0, a] = e[a]
+        new_P[1, a] = u_phi[a]
+        new_P[2, a] = -u_theta[a]
     r = np.empty(3)
     rp = np.empty(3)
     pendulum_kinematics(y4, length, np.zeros(3), P_B, r, rp)
@@ -390,5 +391,5 @@ def derivatives(x, pend, at, pd, td, sol, xdot):
 def outputs(x, pend, at, pd, out):
     for k in range(pend.n):
         o = at.o_pend + k * O.size
-        out[o:o + Y.size] = _y4(x, at, k)
-        out[o + O.l_B:o + O.l_B + 3] = pd.r[k] - pend.d_B[k]  # from the pivot to the mass
+        put(out, o, _y4(x, at, k))
+        put(out, o + O.l_B, pd.r[k] - pend.d_B[k])  # from the pivot to the mass

@@ -21,7 +21,7 @@ from propdyn.engine.effectors.contract import C, CDOT, MU, MUDOT
 from propdyn.engine.effectors.hub import X
 from propdyn.engine.gnc.references import velocity_frame
 from propdyn.engine.layout import Field, Kind, field_offsets
-from propdyn.engine.vec import solve_dense
+from propdyn.engine.vec import put, solve_dense
 
 # Segment.point_mode: free attitude; [BN] = point_R [PN](r_B, v_B) along the velocity;
 # [BN] = point_R in a fixed direction
@@ -55,8 +55,8 @@ def solve_slaved(system, omegadot_in, aux):
         rhs_t[a] = f[a] - (S[a, 3] * omegadot_in[0] + S[a, 4] * omegadot_in[1]
                            + S[a, 5] * omegadot_in[2])
     sol = np.empty(6)
-    sol[0:3] = solve_dense(S[0:3, 0:3].copy(), rhs_t)
-    sol[3:6] = omegadot_in
+    put(sol, 0, solve_dense(S[0:3, 0:3].copy(), rhs_t))
+    put(sol, 3, omegadot_in)
     for a in range(3):
         aux[A_TORQUE + a] = -f[3 + a]
         for b in range(3):
@@ -76,7 +76,7 @@ def record(thr, fl, m_sc, mdot_sc, r_CN_N, aux):
             for a in range(3):
                 aux[A_F + a] += fl.F[j, a]
                 aux[A_FDOT + a] += s_Fdot * thr.exhaust_B[j, a]
-    aux[A_R_C:A_R_C + 3] = r_CN_N
+    put(aux, A_R_C, r_CN_N)
 
 
 @njit(cache=True)

@@ -214,16 +214,20 @@ def _rk4(t0, t_start, m0, tau, steps, ps, thr, a, b, A, work):
     a + b (t - t0); work (9, n) scratch."""
     m, k1, k2, k3, k4, y = work[0], work[1], work[2], work[3], work[4], work[5]
     p, T, dp = work[6], work[7], work[8]
-    m[:] = m0
+    for i in range(len(m)):
+        m[i] = m0[i]
     h = tau / steps
     t = t_start
     for _ in range(steps):
         mass_rates(t, m, ps, thr, t0, a, b, A, p, T, dp, k1)
-        y[:] = m + 0.5 * h * k1
+        for i in range(len(m)):
+            y[i] = m[i] + 0.5 * h * k1[i]
         mass_rates(t + 0.5 * h, y, ps, thr, t0, a, b, A, p, T, dp, k2)
-        y[:] = m + 0.5 * h * k2
+        for i in range(len(m)):
+            y[i] = m[i] + 0.5 * h * k2[i]
         mass_rates(t + 0.5 * h, y, ps, thr, t0, a, b, A, p, T, dp, k3)
-        y[:] = m + h * k3
+        for i in range(len(m)):
+            y[i] = m[i] + h * k3[i]
         mass_rates(t + h, y, ps, thr, t0, a, b, A, p, T, dp, k4)
         m += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         t += h

@@ -25,7 +25,7 @@ from propdyn.engine.effectors.contract import (
 from propdyn.engine.effectors.pressurisation import G_P, G_P_BOTTLE, G_T, G_V
 from propdyn.engine.effectors.tank_models import fuel_properties
 from propdyn.engine.layout import Field, Kind, field_offsets
-from propdyn.engine.vec import congruence_into, cross, mv, tcross
+from propdyn.engine.vec import add_into, congruence_into, cross, mv, put, tcross
 
 STATE = (Field("mass", (), "kg", "propellant mass"),)
 OUTPUTS = (
@@ -149,8 +149,8 @@ def momentum(tk, td, body, mom):
         r = td.r[0, i]
         v = cross(omega, r) + td.r[1, i]
         Iw = mv(td.I[0, i], omega)
-        mom.P[:] += mr * v
-        mom.H[:] += Iw + mr * cross(r, v)
+        add_into(mom.P, 0, mr * v)
+        add_into(mom.H, 0, Iw + mr * cross(r, v))
         mom.T[0] += 0.5 * (omega @ Iw) + 0.5 * mr * (v @ v)
 
 
@@ -167,7 +167,7 @@ def outputs(x, tk, at, td, gd, out):
         o = at.o_tank + i * O.size
         out[o + O.mass] = max(x[at.i_tank + i], 0.0)
         out[o + O.mass_rate] = td.m[TK_MDOT, i]
-        out[o + O.r_TcB_B:o + O.r_TcB_B + 3] = td.r[0, i]
+        put(out, o + O.r_TcB_B, td.r[0, i])
         out[o + O.pressure] = gd.tank[G_P, i]
         out[o + O.ullage_volume] = gd.tank[G_V, i]
         out[o + O.gas_temperature] = gd.tank[G_T, i]

@@ -28,9 +28,11 @@ REFERENCE_CODES = {"inertial": REF_INERTIAL, "spin": REF_SPIN, "velocity": REF_V
 def _dcm_from_axes(e1, e3):
     """[RN] with rows e1, e2 = e3 x e1, e3 (R's axes in N components)."""
     RN = np.empty((3, 3))
-    RN[0] = e1
-    RN[1] = cross(e3, e1)
-    RN[2] = e3
+    e2 = cross(e3, e1)
+    for a in range(3):
+        RN[0, a] = e1[a]
+        RN[1, a] = e2[a]
+        RN[2, a] = e3[a]
     return RN
 
 

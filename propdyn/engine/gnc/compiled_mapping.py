@@ -26,6 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from propdyn.engine.vec import put
+
 # same constants as force_mapping.py (the reference), so both solve the same problem
 FUEL_WEIGHT = 1e-10
 TORQUE_WEIGHT = 1e3
@@ -66,7 +68,9 @@ def nnls(A, b, maxiter):
             it += 1
             idx = np.nonzero(passive)[0]
             s = np.zeros(n)
-            s[idx] = np.linalg.lstsq(np.ascontiguousarray(A[:, idx]), b)[0]
+            s_idx = np.linalg.lstsq(np.ascontiguousarray(A[:, idx]), b)[0]
+            for k in range(len(idx)):
+                s[idx[k]] = s_idx[k]
             if first and s[j] <= 0.0:
                 break
             first = False
@@ -116,7 +120,8 @@ def _least_norm_minimiser(A, G, b, free):
         return F, False
     if Z.shape[1] > 0:
         Fp = Fp + Z @ _least_norm_solve(np.ascontiguousarray(Gf @ Z), -(Gf @ Fp))[0]
-    F[idx] = Fp
+    for k in range(len(idx)):
+        F[idx[k]] = Fp[k]
     return F, True
 
 
@@ -154,9 +159,11 @@ def least_net_force_unit(A, G, b, available):
     if q == 0:
         return F, False
     E = np.zeros((n + 3 + q, q))
-    E[:n] = TORQUE_WEIGHT * A[:, idx]
-    E[n:n + 3] = G[:, idx]
     for k in range(q):
+        for i in range(n):
+            E[i, k] = TORQUE_WEIGHT * A[i, idx[k]]
+        for i in range(3):
+            E[n + i, k] = G[i, idx[k]]
         E[n + 3 + k, k] = np.sqrt(FUEL_WEIGHT)
     rhs = np.zeros(n + 3 + q)
     shift = np.zeros(n)
@@ -164,7 +171,8 @@ def least_net_force_unit(A, G, b, available):
     Aq = np.ascontiguousarray(A[:, idx])
     miss = b.copy()
     for _ in range(MULTIPLIER_ITERATIONS):
-        rhs[:n] = TORQUE_WEIGHT * (b + shift)
+        for i in range(n):
+            rhs[i] = TORQUE_WEIGHT * (b[i] + shift[i])
         Fq = nnls(E, rhs, 50 * q)[0]
         miss = b - Aq @ Fq
         if np.linalg.norm(miss) <= TORQUE_TOL:
@@ -174,7 +182,9 @@ def least_net_force_unit(A, G, b, available):
         return F, False
     Gq = np.ascontiguousarray(G[:, idx])
     Fq = _remove_fuel_weight_bias(Aq, Gq, b, Fq)
-    F[idx] = _least_thrust_among_minimisers(Aq, Gq, b, Fq)
+    Fq = _least_thrust_among_minimisers(Aq, Gq, b, Fq)
+    for k in range(q):
+        F[idx[k]] = Fq[k]
     return F, True
 
 
@@ -188,19 +198,24 @@ def _least_thrust_among_minimisers(A, G, b, F):
     Returns F* unchanged if that does not converge."""
     n, q = A.shape
     M = np.zeros((n + 3, q))
-    M[:n] = A
-    M[n:] = G
-    c = np.zeros(n + 3)
-    c[:n] = b
-    c[n:] = G @ F
-    E = np.zeros((n + 3 + q, q))
-    E[:n + 3] = TORQUE_WEIGHT * M
     for k in range(q):
+        for i in range(n):
+            M[i, k] = A[i, k]
+        for i in range(3):
+            M[n + i, k] = G[i, k]
+    c = np.zeros(n + 3)
+    put(c, 0, b)
+    put(c, n, G @ F)
+    E = np.zeros((n + 3 + q, q))
+    for k in range(q):
+        for i in range(n + 3):
+            E[i, k] = TORQUE_WEIGHT * M[i, k]
         E[n + 3 + k, k] = 1.0
     rhs = np.zeros(n + 3 + q)
     shift = np.zeros(n + 3)
     for _ in range(MULTIPLIER_ITERATIONS):
-        rhs[:n + 3] = TORQUE_WEIGHT * (c + shift)
+        for i in range(n + 3):
+            rhs[i] = TORQUE_WEIGHT * (c[i] + shift[i])
         X = nnls(E, rhs, 50 * q)[0]
         miss = c - M @ X
         if np.linalg.norm(miss) <= TORQUE_TOL:
@@ -225,7 +240,8 @@ def plan_unit_thrusts(D, G, available, unit_thrust, feasible):
             b = np.zeros(3)
             b[h] = 1.0 if j == 0 else -1.0
             F, ok = least_net_force_unit(A, G, b, available)
-            unit_thrust[h, j] = F / scale
+            for k in range(len(F)):
+                unit_thrust[h, j, k] = F[k] / scale
             feasible[h, j] = ok
 
 
@@ -278,7 +294,9 @@ def box_qp(Q, c, upper, x0, max_iter):
         if len(idx):
             grad = Q @ x + c
             Qf = np.ascontiguousarray(Q[idx][:, idx])
-            p[idx] = np.linalg.solve(Qf, -grad[idx])  # minimiser on the working set
+            p_idx = np.linalg.solve(Qf, -grad[idx])  # minimiser on the working set
+            for k in range(len(idx)):
+                p[idx[k]] = p_idx[k]
         alpha, block = 1.0, -1
         for k in idx:
             if p[k] < 0.0:
@@ -341,5 +359,5 @@ def map_torque(u_B, D, G, max_thrust, available, unit_thrust, feasible, mode, ou
         return 1.0, False
     if ok and mode == SATURATE_SCALE:
         return scale_into_limits(out, max_thrust), True
-    out[:] = torque_priority_thrust(u_B, D, G, max_thrust, available, out)
+    put(out, 0, torque_priority_thrust(u_B, D, G, max_thrust, available, out))
     return np.nan, over

@@ -55,6 +55,7 @@ from propdyn.engine.gnc.compiled_attitude import (
 )
 from propdyn.engine.effectors.pointing import VELOCITY_FLOOR
 from propdyn.engine.gnc.compiled_mapping import SATURATE_SCALE, map_torque, plan_unit_thrusts
+from propdyn.engine.vec import put
 
 TICK_IDLE = 0
 TICK_CONTROL = 1
@@ -157,9 +158,9 @@ def held_slope(ramp, t0, start, target, t):
 @njit(cache=True)
 def retarget(state, ramp, t, target):
     """New held targets at t, ramping from the level held at t."""
-    state.start[:] = held_level(ramp, state.t0[0], state.start, state.target, t)
+    put(state.start, 0, held_level(ramp, state.t0[0], state.start, state.target, t))
     state.t0[0] = t
-    state.target[:] = target
+    put(state.target, 0, target)
 
 
 @njit(cache=True)
@@ -242,23 +243,23 @@ def _control(t, sigma_BN, omega_BN_B, sigma_RN, omega_RN_N, law, busy, state):
         if u[i] != -law.K * sigma_BR[i] - law.P[i] * omega_BR_B[i]:
             limits = LIMIT_MAX_TORQUE
     row = state.row
-    row[0:3] = sigma_BR
-    row[3:6] = omega_BR_B
-    row[6:9] = u
+    put(row, 0, sigma_BR)
+    put(row, 3, omega_BR_B)
+    put(row, 6, u)
     n = len(law.thrusters)
     if n == 0:
-        row[9:12] = u
+        put(row, 9, u)
         return limits
     available = ~busy_mask(busy, n, t)
     if np.any(available != state.plan_mask):
-        state.plan_mask[:] = available
+        put(state.plan_mask, 0, available)
         plan_unit_thrusts(law.D, law.G, available, state.unit_thrust, state.feasible)
     thrust = state.max_thrust  # rated, or at the present feed pressure (Law.feed_pressure)
     over = map_torque(u, law.D, law.G, thrust, available, state.unit_thrust,
                       state.feasible, law.mode, state.F)[1]
     if over:
         limits |= LIMIT_THRUST
-    row[9:12] = law.D @ state.F
+    put(row, 9, law.D @ state.F)
     target = np.zeros(n)
     for k in range(n):  # throttle F / thrust (a thruster whose feed is empty gives nothing)
         if thrust[k] > 0.0:

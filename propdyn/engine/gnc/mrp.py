@@ -118,7 +118,8 @@ def short_in_place(v, o):
     place when |sigma| > 1 (eq. 66: same attitude); True when it switched."""
     s2 = v[o] * v[o] + v[o + 1] * v[o + 1] + v[o + 2] * v[o + 2]
     if s2 > 1.0:
-        v[o:o + 3] = -v[o:o + 3] / s2
+        for a in range(3):
+            v[o + a] = -v[o + a] / s2
         return True
     return False
 

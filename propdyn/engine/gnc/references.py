@@ -104,7 +104,8 @@ def velocity_frame(r_N, v_N, a_N):
     omega = (-(np.cross(r_N, a_N) @ e2) / hn * e1 - (a_N @ e3) / vn * e2
              + (a_N @ e2) / vn * e3)
     RN = np.empty((3, 3))
-    RN[0], RN[1], RN[2] = e1, e2, e3
+    for a in range(3):
+        RN[0, a], RN[1, a], RN[2, a] = e1[a], e2[a], e3[a]
     return RN, omega
 
 
