@@ -33,7 +33,7 @@ from propdyn.engine.effectors.pointing import (
 )
 from propdyn.engine.gnc.mrp import dcm_to_mrp, mrp_to_dcm
 from propdyn.engine.model import MASS_MODEL_FULL, present_in
-from propdyn.engine.vec import cross, mtv, mv, solve_in_place
+from propdyn.engine.vec import cross, mtv, mv, put, solve_in_place
 
 
 # The kinds a form of `dynamics` is compiled with: its own globals (numba prunes a branch on
@@ -214,15 +214,15 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
     y = x.copy()
     sig, om = X.sigma_BN, X.omega_BN_B
     if seg.point_mode == POINT_FIXED:
-        y[sig:sig + 3] = dcm_to_mrp(seg.point_R)
+        put(y, sig, dcm_to_mrp(seg.point_R))
         y[om:om + 3] = 0.0
         dynamics(t, y, m, seg, xdot, out, want_out, np.zeros(3), aux)
     else:
         r, v = x[X.r_BN_N:X.r_BN_N + 3], x[X.v_BN_N:X.v_BN_N + 3]
         g_B = gravity_acceleration(g.model, g.mu, g.j2, g.r_eq, r)
         BN, w_N = slaved_attitude(x, seg, g_B)
-        y[sig:sig + 3] = dcm_to_mrp(BN)
-        y[om:om + 3] = mv(BN, w_N)
+        put(y, sig, dcm_to_mrp(BN))
+        put(y, om, mv(BN, w_N))
         dynamics(t, y, m, seg, xdot, out, np.bool_(False), np.zeros(3), aux)
         a_N = xdot[X.v_BN_N:X.v_BN_N + 3].copy()
         BN, w_N = slaved_attitude(x, seg, a_N)
@@ -239,8 +239,8 @@ def slaved_dynamics(t, x, m, seg, xdot, out, want_out, aux):
         j_N = (g_p - g_m) / (2.0 * h) + mtv(BN, jd_B)
         _, w_p = slaved_attitude(np.concatenate((r + h * v, v + h * a_N)), seg, a_N + h * j_N)
         _, w_m = slaved_attitude(np.concatenate((r - h * v, v - h * a_N)), seg, a_N - h * j_N)
-        y[sig:sig + 3] = dcm_to_mrp(BN)
-        y[om:om + 3] = w_B
+        put(y, sig, dcm_to_mrp(BN))
+        put(y, om, w_B)
         aux[:] = 0.0
         dynamics(t, y, m, seg, xdot, out, want_out, mv(BN, (w_p - w_m) / (2.0 * h)), aux)
     for a in range(3):
@@ -256,6 +256,6 @@ def slaved_state(t, x, m, seg):
     aux = np.zeros(AUX_SIZE)
     slaved_dynamics(t, x, m, seg, np.empty_like(x), np.empty(0), np.bool_(False), aux)
     y = x.copy()
-    y[X.sigma_BN:X.sigma_BN + 3] = aux[A_SIGMA:A_SIGMA + 3]
-    y[X.omega_BN_B:X.omega_BN_B + 3] = aux[A_OMEGA:A_OMEGA + 3]
+    put(y, X.sigma_BN, aux[A_SIGMA:A_SIGMA + 3])
+    put(y, X.omega_BN_B, aux[A_OMEGA:A_OMEGA + 3])
     return y

@@ -61,9 +61,10 @@ def hermite(y_old, f_old, y_new, f_new, h):
     dense output (Delta y, h f_old - Delta y, 2 Delta y - h (f_old + f_new))."""
     F = np.zeros((3, y_old.size))
     dy = y_new - y_old
-    F[0] = dy
-    F[1] = h * f_old - dy
-    F[2] = 2.0 * dy - h * (f_old + f_new)
+    for i in range(y_old.size):
+        F[0, i] = dy[i]
+        F[1, i] = h * f_old[i] - dy[i]
+        F[2, i] = 2.0 * dy[i] - h * (f_old[i] + f_new[i])
     return F
 
 

@@ -18,6 +18,7 @@ from propdyn.engine.effectors.hub import O, X
 from propdyn.engine.effectors.pendulums import SWITCH_THETA, Y, frame_switch
 from propdyn.engine.gnc.mrp import short_in_place
 from propdyn.engine.model import present_in
+from propdyn.engine.vec import put
 
 PENDULUM_SWITCH_LIMIT = SWITCH_THETA  # seed 002: switch the pendulum frame past |theta| = pi/4
 
@@ -45,8 +46,10 @@ def switch_frames(y, n_pend, i_pend, length, pend_P_B, limit):
         o = i_pend + Y.size * k
         if abs(y[o + Y.theta]) > limit:
             new_P, new_y4 = frame_switch(y[o:o + Y.size].copy(), length[k], pend_P_B[k])
-            pend_P_B[k] = new_P
-            y[o:o + Y.size] = new_y4
+            for r in range(3):
+                for c in range(3):
+                    pend_P_B[k, r, c] = new_P[r, c]
+            put(y, o, new_y4)
             n += 1
     return n
 
