@@ -59,7 +59,7 @@ def coupled_terms(tk, pend, thr, A, fl, td, pd, body, system):
         return
     h = np.zeros(3)
     hp = np.zeros(3)
-    _all_lines(tk, pend, thr, A, fl, td, pd, h, hp, False)
+    _all_lines(tk, pend, thr, A, fl, td, pd, h, hp, np.bool_(False))  # (np.bool_: one compile)
     w0, w1, w2 = body.omega[0], body.omega[1], body.omega[2]
     add3(system.f, 3, -1.0, hp[0], hp[1], hp[2])
     t0, t1, t2 = tcross(w0, w1, w2, h[0], h[1], h[2])
@@ -68,4 +68,4 @@ def coupled_terms(tk, pend, thr, A, fl, td, pd, body, system):
 
 @njit(cache=True)
 def momentum(tk, pend, thr, A, fl, td, pd, mom):
-    _all_lines(tk, pend, thr, A, fl, td, pd, mom.P, mom.H, True)
+    _all_lines(tk, pend, thr, A, fl, td, pd, mom.P, mom.H, np.bool_(True))

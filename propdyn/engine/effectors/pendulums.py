@@ -231,8 +231,9 @@ def add_pendulum_terms(y4, mass, length, d_B, P_B, D_B, omega, M, f, coef,
     kappa = _cross(omega, _cross(omega, r)) + 2.0 * _cross(omega, rp)  # eq. 19
     w = _velocity_squared_acceleration(y4, length, P_B, e, u_phi)  # eq. 8
     g = kappa + w - damper_force / mass
-    _store_coefficients(coef, 0, u_phi, 1.0 / (length * cth), r, g)  # eqs. 46-48 (derived)
-    _store_coefficients(coef, 7, u_theta, 1.0 / length, r, g)  # eqs. 52-54 (derived)
+    # eqs. 46-48, then 52-54 (derived); np.int64: a literal would compile it once per value
+    _store_coefficients(coef, np.int64(0), u_phi, 1.0 / (length * cth), r, g)
+    _store_coefficients(coef, np.int64(7), u_theta, 1.0 / length, r, g)
     rho_phi = length * cth * u_phi  # dr/dphi (eq. 7)
     rho_theta = length * u_theta  # dr/dtheta (eq. 7)
     _add_point_mass_rows(M, f, mass, r, rho_phi, rho_theta, w, kappa, coef)

@@ -287,7 +287,8 @@ def next_tank_event(t0, thr_a, thr_b, A, m0, ps, thr, empty, horizon):
     k_hit = -1
     crossed = np.zeros(n, dtype=np.bool_)
     for k in range(DETECT_STEPS):
-        m = _rk4(t0, t0 + k * h, m, h, 1, ps, thr, thr_a, thr_b, A, work).copy()
+        # (np.int64: a literal argument would compile _rk4 once per value)
+        m = _rk4(t0, t0 + k * h, m, h, np.int64(1), ps, thr, thr_a, thr_b, A, work).copy()
         for i in range(n):
             if kind[i] >= 0 and m[i] - target[i] <= 0.0:
                 crossed[i] = True
@@ -303,7 +304,7 @@ def next_tank_event(t0, thr_a, thr_b, A, m0, ps, thr, empty, horizon):
             continue
         tau = (k_hit + 0.5) * h
         for _ in range(NEWTON_ITERATIONS):
-            mt = _rk4(t0, t0, m0, tau, REFINE_STEPS, ps, thr, thr_a, thr_b, A, work)
+            mt = _rk4(t0, t0, m0, tau, np.int64(REFINE_STEPS), ps, thr, thr_a, thr_b, A, work)
             g = mt[i] - target[i]
             mass_rates(t0 + tau, mt, ps, thr, t0, thr_a, thr_b, A, work[6], work[7], work[8],
                        rate)

@@ -137,19 +137,24 @@ def _rk_step(t, y, f, h, K, ys, y_new, f_new, m, seg, counters):
     no_out = np.empty(0)
     for i in range(n):
         K[0, i] = f[i]
-    for s in range(1, N_STAGES):
-        _stage_point(t, y, h, K, s, ys)
-        dynamics(t + C_[s] * h, ys, m, seg, K[s], no_out, np.bool_(False))
-    for i in range(n):
-        y_new[i] = 0.0
-    for j in range(N_STAGES):
-        b = B_[j]
-        if b != 0.0:
+    # stages 1..11 at their points, then the derivative at y_new (stage 12): one call of
+    # dynamics in the loop (each call site compiles the whole argument passing again)
+    for s in range(1, N_STAGES + 1):
+        if s < N_STAGES:
+            _stage_point(t, y, h, K, s, ys)
+            point, t_s, into = ys, t + C_[s] * h, K[s]
+        else:
             for i in range(n):
-                y_new[i] += b * K[j, i]
-    for i in range(n):
-        y_new[i] = y[i] + h * y_new[i]
-    dynamics(t + h, y_new, m, seg, f_new, no_out, np.bool_(False))
+                y_new[i] = 0.0
+            for j in range(N_STAGES):
+                b = B_[j]
+                if b != 0.0:
+                    for i in range(n):
+                        y_new[i] += b * K[j, i]
+            for i in range(n):
+                y_new[i] = y[i] + h * y_new[i]
+            point, t_s, into = y_new, t + h, f_new
+        dynamics(t_s, point, m, seg, into, no_out, np.bool_(False))
     for i in range(n):
         K[N_STAGES, i] = f_new[i]
     counters[0] += N_STAGES
@@ -190,18 +195,27 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
     With max_evals > 0, returns PAUSED (resume with f and h_abs) after that much work."""
     n_buf = buffer.shape[0]
     evals0 = counters[0]
-    if f.size == 0:
-        f = derivative(t, y, m, seg, np.empty(0))
-        counters[0] += 1
-    if h_abs <= 0.0:
-        h_abs = initial_step(t, y, f, t_end, max_step, rtol, atol, m, seg, counters)
     # the work arrays of the whole segment: the stages, a stage's point, and the two ends
     # of a step (swapped on acceptance; the caller's y and f are never written)
     K = np.empty((N_STAGES_EXTENDED, y.size))
     ys = np.empty(y.size)
-    y, f = y.copy(), f.copy()
+    # f is evaluated at the top of the loop, at the start and after a change of coordinates
+    # (one call site of dynamics: each compiles the whole argument passing again)
+    stale = f.size == 0
+    y, f = y.copy(), (np.empty(y.size) if stale else f.copy())
     y_new, f_new = np.empty(y.size), np.empty(y.size)
-    while t < t_end:
+    at_bound = False  # stopped exactly on the last sample the buffer takes
+    while True:
+        if stale:
+            dynamics(t, y, m, seg, f, np.empty(0), np.bool_(False))
+            counters[0] += 1
+            stale = False
+        if t >= t_end:
+            return REACHED_END, t, y, f, h_abs, k, n_rows
+        if at_bound:
+            return BUFFER_FULL, t, y, f, h_abs, k, n_rows
+        if h_abs <= 0.0:
+            h_abs = initial_step(t, y, f, t_end, max_step, rtol, atol, m, seg, counters)
         if max_evals > 0 and counters[0] - evals0 >= max_evals:
             return PAUSED, t, y, f, h_abs, k, n_rows
         # stop exactly on the last sample the buffer can take, if that comes first
@@ -242,14 +256,15 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
         F = np.empty((0, 0))
         t_event = np.inf  # an event inside the step ends the run there (events.py)
         kind = suspect(y, y_new, m.gravity.surface, seg.point_mode)
-        if kind != NO_EVENT:
+        # the interpolant, to locate an event or take a sample inside the step (called from
+        # one place: each inlined call of it is compiled again)
+        if kind != NO_EVENT or (k < samples.size and samples[k] < t_new):
             F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, ys, counters)
+        if kind != NO_EVENT:
             t_event = locate(kind, F, t, h, y, m.gravity.surface)
         t_last = min(t_new, t_event)
         # samples inside (t, t_last]
         if k < samples.size and samples[k] <= t_last:
-            if F.size == 0 and samples[k] < t_new:
-                F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, ys, counters)
             while k < samples.size and samples[k] <= t_last:
                 ts = samples[k]
                 y_s = y_new if ts == t_new else dense_eval(F, t, h, y, ts)
@@ -263,9 +278,5 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
         t = t_new
         y, y_new = y_new, y
         f, f_new = f_new, f
-        if apply_coordinate_switches(y, m, seg, switch_limit, counters):
-            dynamics(t, y, m, seg, f, np.empty(0), np.bool_(False))
-            counters[0] += 1
-        if t_bound < t_end and t >= t_bound:
-            return BUFFER_FULL, t, y, f, h_abs, k, n_rows
-    return REACHED_END, t, y, f, h_abs, k, n_rows
+        stale = apply_coordinate_switches(y, m, seg, switch_limit, counters)
+        at_bound = t_bound < t_end and t >= t_bound

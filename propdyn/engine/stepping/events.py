@@ -47,12 +47,12 @@ def suspect(y_old, y_new, surface, point_mode):
     if surface > 0.0:
         r0, r1 = y_old[X.r_BN_N:X.r_BN_N + 3], y_new[X.r_BN_N:X.r_BN_N + 3]
         v0, v1 = y_old[X.v_BN_N:X.v_BN_N + 3], y_new[X.v_BN_N:X.v_BN_N + 3]
-        if event_value(SURFACE, y_new, surface) <= 0.0 or (r0 @ v0 < 0.0 < r1 @ v1):
+        if event_value(np.int64(SURFACE), y_new, surface) <= 0.0 or (r0 @ v0 < 0.0 < r1 @ v1):
             return SURFACE  # below at the end, or |r| has its minimum inside
     if point_mode == POINT_VELOCITY:
         v0, v1 = y_old[X.v_BN_N:X.v_BN_N + 3], y_new[X.v_BN_N:X.v_BN_N + 3]
         dv = v1 - v0
-        if event_value(VELOCITY, y_new, surface) <= 0.0 or (v0 @ dv < 0.0 < v1 @ dv):
+        if event_value(np.int64(VELOCITY), y_new, surface) <= 0.0 or (v0 @ dv < 0.0 < v1 @ dv):
             return VELOCITY  # below at the end, or |v| falls then rises along the chord
     return NO_EVENT
 

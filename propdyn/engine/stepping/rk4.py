@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from propdyn.engine.dynamics import dynamics
 from propdyn.engine.stepping.events import NO_EVENT, locate, status_of, suspect
 from propdyn.engine.stepping.segment import (
     BUFFER_FULL, NOT_FINITE, PAUSED, REACHED_END, dense_eval, derivative, hermite, sample_row,
@@ -21,14 +22,20 @@ from propdyn.engine.stepping.segment import (
 from propdyn.engine.stepping.switches import apply_coordinate_switches
 
 
+RK4_C = np.array([0.0, 0.5, 0.5, 1.0])  # the stages' times, and their points' weights
+
+
 @njit(cache=True, inline="always")
 def _rk4_step(t, y, h, m, seg):
-    e = np.empty(0)
-    k1 = derivative(t, y, m, seg, e)
-    k2 = derivative(t + 0.5 * h, y + 0.5 * h * k1, m, seg, e)
-    k3 = derivative(t + 0.5 * h, y + 0.5 * h * k2, m, seg, e)
-    k4 = derivative(t + h, y + h * k3, m, seg, e)
-    return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """The classical RK4 step; its four stages in a loop, so that the step calls dynamics
+    from one place (each call site compiles the whole argument passing again)."""
+    K = np.empty((4, y.size))
+    point = y
+    for s in range(4):
+        dynamics(t + RK4_C[s] * h, point, m, seg, K[s], np.empty(0), np.bool_(False))
+        if s < 3:
+            point = y + RK4_C[s + 1] * h * K[s]
+    return y + (h / 6.0) * (K[0] + 2.0 * K[1] + 2.0 * K[2] + K[3])
 
 
 @njit(cache=True)
