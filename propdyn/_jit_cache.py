@@ -12,7 +12,8 @@ processes and machines: numba writes every index and data file to a temporary na
 renames it into place, so a reader sees a whole file or none (tests/cli/test_startup.py).
 
 `cache_status()` tells which engine kernels (those the engine calls; helpers only tests call
-are left out) have a fresh cache entry, from numba's own index
+are left out; and the forms of `dynamics` asked for, one per combination of effector kinds)
+have a fresh cache entry, from numba's own index
 files (the same locator rules as numba.core.caching.UserProvidedCacheLocator: directory
 `<parent dir>_<sha1 of the source dir>`, index `<file stem>.<function>-<first line>.pyXY.nbi`
 holding numba's version and the sha256 of the source file). It reads files only: cheap enough
@@ -33,14 +34,15 @@ from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).parent
 ENGINE_DIR = PACKAGE_DIR / "engine"
-# [s] compiling every kernel (`propdyn warmup` on an empty cache): 86 s of CPU on the
-# project's 2-core machine (bench/bench_startup.py); the notice's figure until a warmup has
-# been timed on the machine itself.
-DEFAULT_COMPILE_SECONDS = 90.0
+# [s] compiling on an empty cache, the notice's figure until one has been timed on the machine
+# itself (the project's 2-core machine, 2026-12-25, bench/bench_startup.py --cold): the first
+# run of a built-in 27-42 s; `propdyn warmup` (every built-in's kernels) 182 s.
+DEFAULT_COMPILE_SECONDS = {"run": 40.0, "warmup": 182.0}
 COMPILE_TIMES_FILE = "compile-seconds.json"
 # the share of a whole cold compile that a model with a new combination of effector kinds
-# compiles when every kernel is cached otherwise (gps-slosh after rocket-centrifugal: TODO)
-NEW_FORMS_SHARE = 0.5
+# compiles when every kernel is cached otherwise: nearly all, every kernel taking the model is
+# specialised again (gps-slosh cold 30.0 s alone, 26.9 s after rocket-centrifugal, 2026-12-25)
+NEW_FORMS_SHARE = 0.9
 
 # `@njit(...)` or `@numba.njit(...)` with cache=True, then (after other decorators) its def.
 _DECORATOR = re.compile(r"^@(?:numba\.)?n?jit\((?P<args>[^)]*)\)\s*(?:#.*)?$")
@@ -234,30 +236,44 @@ def _times_path() -> Path:
     return cache_root() / COMPILE_TIMES_FILE
 
 
-def record_compile_seconds(seconds: float, kernels: int) -> None:
-    """Remember how long compiling `kernels` kernels took on this machine (for the notice;
-    `propdyn warmup` records it)."""
+def _cold_share(status: CacheStatus) -> float:
+    """The share of the kernels that compile: those cold, or (nothing cold but compiling) a
+    model with a new combination of effector kinds, whose forms of `dynamics` and the
+    steppers' specialisations for them compile (NEW_FORMS_SHARE)."""
+    return len(status.cold) / status.total if status.cold and status.total else NEW_FORMS_SHARE
+
+
+def _recorded() -> dict:
+    try:
+        recorded = json.loads(_times_path().read_text(encoding="utf-8"))
+        return recorded if isinstance(recorded, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def record_compile_seconds(seconds: float, status: CacheStatus, what: str = "run") -> None:
+    """Remember how long a `what` ("run" or "warmup") compiled on this machine, from the
+    cache state `status` it started with (scaled to an empty cache; for the notice)."""
     path = _times_path()
+    recorded = _recorded()
+    recorded[what] = {"seconds": seconds / _cold_share(status), "when": time.time()}
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({"seconds": seconds, "kernels": kernels,
-                                   "when": time.time()}), encoding="utf-8")
+        tmp.write_text(json.dumps(recorded), encoding="utf-8")
         os.replace(tmp, path)  # atomic: concurrent writers leave one whole file
     except OSError:
         pass  # an estimate only
 
 
-def estimated_compile_seconds(status: CacheStatus) -> float:
-    """About how long compiling the cold kernels takes: per kernel, the last compile timed on
-    this machine (else the benchmark's figure), times the kernels still cold. Nothing cold
-    but compiling: a model with a new combination of effector kinds, whose forms of
-    `dynamics` and whose steppers' specialisations for it compile (NEW_FORMS_SHARE)."""
-    per_kernel = DEFAULT_COMPILE_SECONDS / max(status.total, 1)
+def estimated_compile_seconds(status: CacheStatus, what: str = "run") -> float:
+    """About how long a `what` compiles from the cache state `status`: the last one timed on
+    this machine (else the benchmark's figure), scaled to the share of kernels that
+    compile."""
+    seconds = DEFAULT_COMPILE_SECONDS[what]
     try:
-        recorded = json.loads(_times_path().read_text(encoding="utf-8"))
-        if recorded["kernels"] > 0 and recorded["seconds"] > 0:
-            per_kernel = recorded["seconds"] / recorded["kernels"]
-    except (OSError, ValueError, KeyError, TypeError):
+        if recorded := float(_recorded()[what]["seconds"]):
+            seconds = recorded if recorded > 0 else seconds
+    except (KeyError, TypeError, ValueError):
         pass
-    return per_kernel * (len(status.cold) or NEW_FORMS_SHARE * status.total)
+    return seconds * _cold_share(status)

@@ -102,7 +102,7 @@ def _with_compile_notice(command: TyperCommand) -> TyperCommand:
     def invoke_with_notice(ctx):
         from propdyn.cli.warmup import CompileNotice
 
-        with CompileNotice(listen=True):  # (a run imports numba anyway)
+        with CompileNotice(listen=True, record=True):  # (a run imports numba anyway)
             return invoke(ctx)
 
     command.invoke = invoke_with_notice

@@ -36,12 +36,17 @@ class CompileNotice:
     under --quiet; never in a pipe or a log). Counts the compilations and their time.
 
     Cheap when the cache is warm: the cache is checked from its files (no numba import) and
-    nothing else happens. `listen=True` counts compilations whatever the check says."""
+    nothing else happens. `listen=True` counts compilations whatever the check says.
+    `what`: "run" or "warmup", whose last compile time on this machine the estimate scales
+    (_jit_cache.estimated_compile_seconds); `record`: remember this one's on a clean exit."""
 
-    def __init__(self, console=None, listen: bool = False, show: bool = True):
+    def __init__(self, console=None, listen: bool = False, show: bool = True,
+                 what: str = "run", record: bool = False):
         self.console = console
         self.listen = listen
         self.show = show
+        self.what = what
+        self.record = record
         self.compiled = 0  # numba:compile events: one per kernel (and signature) compiled
         self.seconds = 0.0  # [s] wall time inside (outermost) compilations
         self.status: _jit_cache.CacheStatus | None = None
@@ -63,13 +68,15 @@ class CompileNotice:
         event.register("numba:compile", self._listener)
         return self
 
-    def __exit__(self, *exc_info) -> None:
+    def __exit__(self, exc_type, *exc_info) -> None:
         if self._listener is not None:
             from numba.core import event
 
             event.unregister("numba:compile", self._listener)
             self._listener = None
         self._stop_spinner()
+        if self.record and exc_type is None and self.seconds > 0 and self.status is not None:
+            _jit_cache.record_compile_seconds(self.seconds, self.status, self.what)
 
     # -- called by the listener (the compiling thread)
     def started(self) -> None:
@@ -98,7 +105,7 @@ class CompileNotice:
         console = self.console if self.console is not None else _console()
         if not console.is_terminal:
             return
-        seconds = _jit_cache.estimated_compile_seconds(self.status)
+        seconds = _jit_cache.estimated_compile_seconds(self.status, self.what)
         console.print(NOTICE.format(seconds=_round(seconds)), highlight=False)
         self._spinner = console.status("compiling", spinner="dots")
         self._spinner.start()
@@ -156,16 +163,15 @@ def warmup_cases() -> list[tuple[str, list[str]]]:
 def warmup_forms() -> list[tuple[bool, bool, bool, bool]]:
     """The forms of `dynamics` the warm-up compiles: those of every built-in (its kinds of
     effectors; the slaved passes of pointed burns, with or without [control])."""
-    from propdyn.engine.compile import compile_model
+    from propdyn.engine.compile import dynamics_forms
     from propdyn.scenarios.load import load_scenario
 
     forms = []
     for name in dict.fromkeys(name for name, _ in warmup_cases()):
-        loaded = load_scenario(name)
-        model_forms = compile_model(loaded.scenario, source=loaded.source).dynamics_forms
-        forms += model_forms
-        if loaded.scenario.control is not None and _has_pointed_burns(loaded.scenario):
-            forms.append((*model_forms[0][:3], True))  # _warm_prescribed_pointing's
+        scenario = load_scenario(name).scenario
+        forms += dynamics_forms(scenario)
+        if scenario.control is not None and _has_pointed_burns(scenario):
+            forms.append((*forms[-1][:3], True))  # _warm_prescribed_pointing's
     return list(dict.fromkeys(forms))
 
 
@@ -220,13 +226,13 @@ def warmup(
     if check:
         raise typer.Exit(1 if before.is_cold else 0)
     started = time.perf_counter()
-    with CompileNotice(listen=True) as notice:
+    with CompileNotice(listen=True, what="warmup") as notice:
+        notice.status = before  # (with the forms: the share of kernels the warm-up compiles)
         cases = warm_kernels()
     elapsed = time.perf_counter() - started
     after = _jit_cache.cache_status(forms)
-    newly = len(before.cold) - len(after.cold)
-    if newly > 0 and notice.seconds > 0:  # the notice's estimate, next time
-        _jit_cache.record_compile_seconds(notice.seconds, newly)
+    if notice.seconds > 0 and before.cold:  # the notice's estimate, next time
+        _jit_cache.record_compile_seconds(notice.seconds, before, "warmup")
     typer.echo(f"ran {cases} short cases (every built-in x {len(WARMUP_INTEGRATORS)} "
                f"integrators, a few simulated seconds each) in {elapsed:.1f} s; compiled "
                f"{notice.compiled} kernels ({notice.seconds:.1f} s compiling)")

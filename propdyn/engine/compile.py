@@ -58,6 +58,17 @@ class CompiledModel:
         return [(*kinds, False)] + ([(*kinds, True)] if slaved else [])
 
 
+def dynamics_forms(scenario) -> list[tuple[bool, bool, bool, bool]]:
+    """CompiledModel.dynamics_forms of the scenario's model, without compiling it (which runs
+    a kernel): its kinds (leaks are nozzles) and whether burns are pointed without
+    [control]."""
+    kinds = (bool(scenario.tank), bool(scenario.thruster) or bool(_leak_nozzles(scenario)),
+             bool(scenario.pendulum))
+    slaved = scenario.control is None and any(
+        burn.attitude is not None or burn.direction_N is not None for burn in scenario.burn)
+    return [(*kinds, False)] + ([(*kinds, True)] if slaved else [])
+
+
 def _vec(v) -> np.ndarray:
     return np.asarray(v, dtype=float).reshape(3)
 

@@ -159,15 +159,23 @@ def test_estimate_scales_the_time_recorded_here(tmp_path, monkeypatch):
     monkeypatch.setenv("PROPDYN_CACHE_DIR", str(tmp_path))
     kernels = _jit_cache.engine_kernels()
     status = _jit_cache.CacheStatus(None, kernels[:10], kernels[10:])
-    default = _jit_cache.estimated_compile_seconds(status)
-    assert default == pytest.approx(_jit_cache.DEFAULT_COMPILE_SECONDS * (len(kernels) - 10)
-                                    / len(kernels))
-    _jit_cache.record_compile_seconds(60.0, 30)
-    assert _jit_cache.estimated_compile_seconds(status) == pytest.approx(2.0 * (len(kernels) - 10))
+    share = (len(kernels) - 10) / len(kernels)
+    for what in ("run", "warmup"):
+        assert _jit_cache.estimated_compile_seconds(status, what) == pytest.approx(
+            _jit_cache.DEFAULT_COMPILE_SECONDS[what] * share)
+    # a run timed here from that state: 30 s, i.e. 30 / share from an empty cache
+    _jit_cache.record_compile_seconds(30.0, status, "run")
+    cold = _jit_cache.CacheStatus(None, [], kernels)
+    assert _jit_cache.estimated_compile_seconds(cold) == pytest.approx(30.0 / share)
+    assert _jit_cache.estimated_compile_seconds(cold, "warmup") == pytest.approx(
+        _jit_cache.DEFAULT_COMPILE_SECONDS["warmup"])  # the other figure kept
+    _jit_cache.record_compile_seconds(100.0, cold, "warmup")
+    assert _jit_cache.estimated_compile_seconds(cold, "warmup") == pytest.approx(100.0)
+    assert _jit_cache.estimated_compile_seconds(cold) == pytest.approx(30.0 / share)
     # every kernel cached, yet compiling: a new combination of effector kinds (its forms)
     warm = _jit_cache.CacheStatus(None, kernels, [])
     assert _jit_cache.estimated_compile_seconds(warm) == pytest.approx(
-        2.0 * _jit_cache.NEW_FORMS_SHARE * len(kernels))
+        30.0 / share * _jit_cache.NEW_FORMS_SHARE)
 
 
 # ----------------------------------------------------------------------------- the notice

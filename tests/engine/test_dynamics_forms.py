@@ -13,7 +13,7 @@ import pytest
 from builders import free_space
 
 from propdyn import _jit_cache
-from propdyn.engine.compile import compile_model
+from propdyn.engine.compile import compile_model, dynamics_forms
 from propdyn.engine.model import Kinds
 from propdyn.scenarios.load import load_scenario
 
@@ -25,9 +25,11 @@ from propdyn.scenarios.load import load_scenario
      [(True, True, False, False), (True, True, False, True)]),  # its pointed burns
 ])
 def test_a_model_says_which_kinds_it_has_and_which_forms_it_compiles(name, kinds, forms):
-    model = compile_model(load_scenario(name).scenario)
+    scenario = load_scenario(name).scenario
+    model = compile_model(scenario)
     assert model.kernel.kinds == kinds
-    assert model.dynamics_forms == forms
+    assert model.dynamics_forms == forms == dynamics_forms(scenario)  # (the latter compiles
+    # nothing: the kernel-cache check asks it of every built-in)
 
 
 def test_form_names():
@@ -43,7 +45,7 @@ def test_form_names():
 RIGID_RUN = """
 import json, sys
 from propdyn import _jit_cache
-from propdyn.engine.compile import compile_model
+from propdyn.engine.compile import compile_model, dynamics_forms
 from propdyn.engine.simulate import simulate
 from propdyn.scenarios.schema import Scenario
 from propdyn.engine.effectors import pendulums, pressurisation, tanks, thrusters, flow_lines
