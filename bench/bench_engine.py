@@ -63,7 +63,7 @@ def _rhs_loop(n, t, x, m, seg):
     acc = 0.0
     for _ in range(n):
         x[9] += 1e-15  # a changing input: nothing is hoisted out of the loop
-        dynamics(t, x, m, seg, xdot, np.empty(0), False)
+        dynamics(t, x, m, seg, xdot, np.empty(0), np.bool_(False))  # as the steppers call it
         acc += xdot[9]
     return acc
 

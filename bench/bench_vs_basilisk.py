@@ -193,7 +193,7 @@ def rhs_costs(model) -> dict[str, float]:
     def loop(t0, x, k, seg, xdot, out, n):
         acc = 0.0
         for i in range(n):
-            dynamics(t0 + 1e-6 * i, x, k, seg, xdot, out, False)
+            dynamics(t0 + 1e-6 * i, x, k, seg, xdot, out, np.bool_(False))
             acc += xdot[9]
         return acc
 
@@ -211,7 +211,7 @@ def rhs_costs(model) -> dict[str, float]:
     py_rhs = (time.perf_counter() - t0) / m
     t0 = time.perf_counter()
     for i in range(m):
-        dynamics(1e-3 * i, x, k, seg, xdot, out, False)
+        dynamics(1e-3 * i, x, k, seg, xdot, out, np.bool_(False))
     py_dyn = (time.perf_counter() - t0) / m
     return {"numba_loop": best, "python_rhs": py_rhs, "python_dynamics": py_dyn}
 
