@@ -144,10 +144,11 @@ def dynamics_form(tanks: bool, thrusters: bool, pendulums: bool, slaved: bool = 
 
 def form_kernels(forms) -> list[Kernel]:
     """The kernels of these forms of `dynamics`: (tanks, thrusters, pendulums, slaved) each."""
-    found = _FORMS_DEF.search(FORMS_SOURCE.read_text(encoding="utf-8"))
+    text = FORMS_SOURCE.read_text(encoding="utf-8")
+    found = _FORMS_DEF.search(text)
     if found is None:
         raise RuntimeError(f"no `def dynamics(` in {FORMS_SOURCE}")
-    line = FORMS_SOURCE.read_text(encoding="utf-8").count("\n", 0, found.start()) + 1
+    line = text.count("\n", 0, found.start()) + 1
     return [Kernel(FORMS_SOURCE, dynamics_form(*form), line) for form in dict.fromkeys(forms)]
 
 
@@ -270,10 +271,10 @@ def estimated_compile_seconds(status: CacheStatus, what: str = "run") -> float:
     """About how long a `what` compiles from the cache state `status`: the last one timed on
     this machine (else the benchmark's figure), scaled to the share of kernels that
     compile."""
-    seconds = DEFAULT_COMPILE_SECONDS[what]
     try:
-        if recorded := float(_recorded()[what]["seconds"]):
-            seconds = recorded if recorded > 0 else seconds
+        seconds = float(_recorded()[what]["seconds"])
     except (KeyError, TypeError, ValueError):
-        pass
+        seconds = 0.0
+    if not seconds > 0:  # (nothing recorded, or nonsense)
+        seconds = DEFAULT_COMPILE_SECONDS[what]
     return seconds * _cold_share(status)

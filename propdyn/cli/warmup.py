@@ -176,8 +176,9 @@ def warmup_forms() -> list[tuple[bool, bool, bool, bool]]:
 
 
 def _has_pointed_burns(scenario) -> bool:
-    return any(burn.attitude is not None or burn.direction_N is not None
-               for burn in scenario.burn)
+    from propdyn.engine.flight_software.spec import is_pointed
+
+    return any(is_pointed(burn) for burn in scenario.burn)
 
 
 def warm_kernels() -> int:

@@ -15,7 +15,9 @@ from propdyn.engine.effectors.hub import O as HUB_OUT
 from propdyn.engine.formulas import G0, TANK_GEOMETRY, TANK_MODELS
 from propdyn.engine import pressure_formulas as pf
 from propdyn.engine.effectors.pressurisation import pressure_params
-from propdyn.engine.flight_software.spec import FlightSoftwareSpec, compile_flight_software
+from propdyn.engine.flight_software.spec import (
+    FlightSoftwareSpec, compile_flight_software, is_pointed,
+)
 from propdyn.engine.model import (
     GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, MASS_MODELS, GravityParams, HubParams, KernelModel,
     PendulumParams, Segment, StateLayout, TankParams, ThrusterParams, kinds_present,
@@ -64,8 +66,7 @@ def dynamics_forms(scenario) -> list[tuple[bool, bool, bool, bool]]:
     [control]."""
     kinds = (bool(scenario.tank), bool(scenario.thruster) or bool(_leak_nozzles(scenario)),
              bool(scenario.pendulum))
-    slaved = scenario.control is None and any(
-        burn.attitude is not None or burn.direction_N is not None for burn in scenario.burn)
+    slaved = scenario.control is None and any(is_pointed(burn) for burn in scenario.burn)
     return [(*kinds, False)] + ([(*kinds, True)] if slaved else [])
 
 

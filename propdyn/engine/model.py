@@ -42,9 +42,9 @@ class Kinds(NamedTuple):
     kind the scenario has none of. `dynamics` is compiled once per combination, without the
     code of the absent kinds (dynamics._forms; issue 12, compile time)."""
 
-    tanks: bool | None = True
-    thrusters: bool | None = True  # leaks are nozzles too
-    pendulums: bool | None = True
+    tanks: bool | None
+    thrusters: bool | None  # leaks are nozzles too
+    pendulums: bool | None
 
 
 def kinds_present(n_tank: int, n_thr: int, n_pend: int) -> Kinds:
@@ -67,7 +67,7 @@ class KernelModel(NamedTuple):
     pressure: PressureParams  # tank gas and feed performance (issue 16), read by its roles only
     mass_model: int
     at: Offsets  # where each block starts (model_layout)
-    kinds: Kinds = Kinds()  # the kinds with instances (compile.py: kinds_present)
+    kinds: Kinds  # the kinds with instances, from the counts (compile.py: kinds_present)
 
     # Python-side shorthands (the kernels read m.tanks.n, m.at.i_tank)
     @property
