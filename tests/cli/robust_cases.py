@@ -58,13 +58,20 @@ def start(*args, cwd: Path, env: dict | None = None) -> subprocess.Popen:
                             env={**os.environ, **(env or {})}, preexec_fn=_as_in_a_terminal)
 
 
+def wait_for_file(folder: Path, pattern: str, process: subprocess.Popen, never: str,
+                  timeout: float = 600) -> None:
+    """Until a file matching `pattern` is in `folder`, the process still running (`never`:
+    the failure message at the timeout)."""
+    deadline = time.monotonic() + timeout
+    while not list(folder.glob(pattern)):
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, never
+        time.sleep(0.02)
+
+
 def wait_for_partial(folder: Path, process: subprocess.Popen, timeout: float = 600) -> None:
     """Until the run has begun writing (its hidden temporary result file exists)."""
-    deadline = time.monotonic() + timeout
-    while not list(folder.glob(".*.partial-*.h5")):
-        assert process.poll() is None, process.communicate()
-        assert time.monotonic() < deadline, "the run never started writing"
-        time.sleep(0.02)
+    wait_for_file(folder, ".*.partial-*.h5", process, "the run never started writing", timeout)
 
 
 def wait_for_samples(folder: Path, process: subprocess.Popen, timeout: float = 600) -> None:

@@ -16,7 +16,7 @@ import pytest
 from console import propdyn
 from robust_cases import (
     EXIT_OF, coast, engine_checks_run_control, signal_and_wait, start, stored,
-    wait_for_partial, wait_for_samples, write_scenario,
+    wait_for_file, wait_for_partial, wait_for_samples, write_scenario,
 )
 
 pytestmark = pytest.mark.robust
@@ -365,12 +365,8 @@ def held_after_the_first_png(tmp_path: Path) -> Iterator[tuple[dict, Path, list]
             process.communicate()
 
 
-def wait_for_a_png(folder: Path, process: subprocess.Popen, timeout: float = 600) -> None:
-    deadline = time.monotonic() + timeout
-    while not list(folder.glob("*.png")):
-        assert process.poll() is None, process.communicate()
-        assert time.monotonic() < deadline, "no PNG was written"
-        time.sleep(0.02)
+def wait_for_a_png(folder: Path, process: subprocess.Popen) -> None:
+    wait_for_file(folder, "*.png", process, "no PNG was written")
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
