@@ -2,13 +2,17 @@
 the depletion case of bench_engine.py (both burns on) and the gps-slosh built-in.
 
 Run it with two venvs (two trees) one after the other to compare them (issue 10: RHS cost
-within 5 % of the tree before); `--loops N` only runs N evaluations per case and prints
-nothing else, for an instruction count under callgrind (the difference of two counts with
-different N is the cost of N evaluations, repeatable on a shared machine):
+within 5 % of the tree before); on this shared machine two trees side by side still differ
+by 10-15 % from one run to the next, so a difference of a few per cent needs the instruction
+count: under callgrind, `--callgrind N` instruments only the N evaluations (a tiny C shim,
+built with gcc from valgrind's callgrind.h, switches instrumentation on and off around them;
+the rest of the process runs uninstrumented) and prints nothing; the count divided by N is
+the instructions of one evaluation, exactly repeatable:
 
     python bench/bench_rhs_side_by_side.py [--repeat 15]
-    valgrind --tool=callgrind --callgrind-out-file=/dev/null python \
-        bench/bench_rhs_side_by_side.py --loops 200000 --case gps-slosh
+    valgrind --tool=callgrind --instr-atstart=no --callgrind-out-file=cg.out python \
+        bench/bench_rhs_side_by_side.py --callgrind 1000 --case depletion
+    callgrind_annotate cg.out | head      # "PROGRAM TOTALS" / 1000
 
 `--allocations` counts numba's heap allocations per evaluation instead (NUMBA_NRT_STATS):
 an exact, load-independent figure.
@@ -60,10 +64,30 @@ def cases():
     return {"depletion": (dep, 1.5, 2.0), "gps-slosh": (gps, 0.0, 10.0)}
 
 
+_SHIM = """#include <valgrind/callgrind.h>
+void start(void) { CALLGRIND_ZERO_STATS; CALLGRIND_START_INSTRUMENTATION; }
+void stop(void) { CALLGRIND_STOP_INSTRUMENTATION; }
+"""
+
+
+def _callgrind_switches():
+    """start(), stop(): callgrind's client requests (no-ops outside valgrind)."""
+    import ctypes
+    import subprocess
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp())
+    (folder / "shim.c").write_text(_SHIM)
+    subprocess.run(["gcc", "-O1", "-shared", "-fPIC", "-o", str(folder / "shim.so"),
+                    str(folder / "shim.c")], check=True)
+    shim = ctypes.CDLL(str(folder / "shim.so"))
+    return shim.start, shim.stop
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=15)
-    parser.add_argument("--loops", type=int, default=None)
+    parser.add_argument("--callgrind", type=int, default=None, metavar="N")
     parser.add_argument("--case", default=None)
     parser.add_argument("--allocations", action="store_true")
     args = parser.parse_args()
@@ -83,8 +107,11 @@ def main() -> None:
             per = (rtsys.get_allocation_stats().alloc - before) / n
             print(f"{propdyn.__file__}: {name}: {per:.1f} heap allocations per evaluation")
             continue
-        if args.loops is not None:
-            _rhs_loop(args.loops, t, x, model.kernel, seg)
+        if args.callgrind is not None:
+            start, stop = _callgrind_switches()
+            start()
+            _rhs_loop(args.callgrind, t, x, model.kernel, seg)
+            stop()
             continue
         n, runs = 20000, []
         for _ in range(args.repeat):

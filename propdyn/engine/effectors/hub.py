@@ -15,7 +15,7 @@ from numba import njit
 from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP
 from propdyn.engine.gnc.mrp import mrp_kinematics
 from propdyn.engine.layout import Field, Kind, field_offsets
-from propdyn.engine.vec import add3, add_into, cross, mtv, mv, put, skew_sq_T, tmtv
+from propdyn.engine.vec import add3, add_into, cross, mv, put, tcross, tmtv
 
 STATE = (
     Field("r_BN_N", (3,), "m", "position of body origin B from N, inertial frame"),
@@ -124,37 +124,60 @@ def outputs(x, body, mp, mom, X_B, r_CN_N, U_per_mass, exhaust_P, exhaust_H, out
     The quantities about C are formed from small body-frame terms directly: taking
     H_N - m r_C x v_C or T - m v_C^2 / 2 in orbit would lose them to cancellation. H_N
     itself (closed-system check) is H_orb + [NB](H_B - m c x cdot) + r_B x X_N."""
-    m_sc = mp.s[M]
-    omega, BN = body.omega, body.BN
-    c = mp.v[Q] / m_sc
-    Y_B = mp.s[MDOT] * c - mp.v[MR]  # -sum_b mdot_b (r_b - c): exactly zero without flow
-    cp = (mp.v[QP] - mp.s[MDOT] * c) / m_sc  # c' from (m c)' = m c' + mdot c (eq. 20)
-    r_B_N = x[X.r_BN_N:X.r_BN_N + 3]
-    v_B_N = x[X.v_BN_N:X.v_BN_N + 3]
-    cdot = cross(omega, c) + cp  # inertial rate of c, body components
-    v_CN_N = v_B_N + mtv(BN, cdot)
-    I_C = mp.I_B - m_sc * skew_sq_T(c, c)
-    X_N = mtv(BN, X_B)
-    H_Bc = mom.H - m_sc * cross(c, cdot)
-    H_rot_N = mtv(BN, H_Bc - cross(c, X_B))  # about C (seed 002 eqs. 71-72, flow included)
-    T_rot = mom.T[0] - 0.5 * m_sc * (cdot @ cdot) - cdot @ Y_B  # about C (eqs. 69-70)
-    T_orb = 0.5 * m_sc * (v_CN_N @ v_CN_N)
-    H_orb = m_sc * cross(r_CN_N, v_CN_N)
-    H_N = H_orb + mtv(BN, H_Bc) + cross(r_B_N, X_N)  # = H_orb + H_rot_N + r_C x X_N
+    # (on scalars, each line the same arithmetic in the same order as its vector form in
+    # the comment: numba compiles an array expression into a loop of its own, about 2.5 s
+    # of a cold compile for this function; issue 12)
+    m_sc, mdot = mp.s[M], mp.s[MDOT]
+    w, BN, q, qp, mr = body.omega, body.BN, mp.v[Q], mp.v[QP], mp.v[MR]
+    c0, c1, c2 = q[0] / m_sc, q[1] / m_sc, q[2] / m_sc  # c = q / m
+    # Y_B = mdot c - sum_b mdot_b r_b: -sum_b mdot_b (r_b - c), exactly zero without flow
+    Y0, Y1, Y2 = mdot * c0 - mr[0], mdot * c1 - mr[1], mdot * c2 - mr[2]
+    # c' from (m c)' = m c' + mdot c (eq. 20); cdot = omega x c + c', body components
+    k0, k1, k2 = tcross(w[0], w[1], w[2], c0, c1, c2)
+    d0 = k0 + (qp[0] - mdot * c0) / m_sc
+    d1 = k1 + (qp[1] - mdot * c1) / m_sc
+    d2 = k2 + (qp[2] - mdot * c2) / m_sc
+    u0, u1, u2 = tmtv(BN, d0, d1, d2)  # v_C = v_B + [NB] cdot
+    v0, v1, v2 = x[X.v_BN_N] + u0, x[X.v_BN_N + 1] + u1, x[X.v_BN_N + 2] + u2
+    X0, X1, X2 = tmtv(BN, X_B[0], X_B[1], X_B[2])  # X_N
+    k0, k1, k2 = tcross(c0, c1, c2, d0, d1, d2)  # H_Bc = H_B - m c x cdot
+    h0, h1, h2 = mom.H[0] - m_sc * k0, mom.H[1] - m_sc * k1, mom.H[2] - m_sc * k2
+    k0, k1, k2 = tcross(c0, c1, c2, X_B[0], X_B[1], X_B[2])
+    # about C (seed 002 eqs. 71-72, flow included): [NB](H_Bc - c x X_B)
+    R0, R1, R2 = tmtv(BN, h0 - k0, h1 - k1, h2 - k2)
+    # about C (eqs. 69-70): T_B - m |cdot|^2 / 2 - cdot . Y_B
+    T_rot = (mom.T[0] - 0.5 * m_sc * (d0 * d0 + d1 * d1 + d2 * d2)
+             - (d0 * Y0 + d1 * Y1 + d2 * Y2))
+    T_orb = 0.5 * m_sc * (v0 * v0 + v1 * v1 + v2 * v2)
+    r0, r1, r2 = r_CN_N[0], r_CN_N[1], r_CN_N[2]
+    k0, k1, k2 = tcross(r0, r1, r2, v0, v1, v2)
+    o0, o1, o2 = m_sc * k0, m_sc * k1, m_sc * k2  # H_orb = m r_C x v_C
+    # H_N = H_orb + [NB] H_Bc + r_B x X_N  (= H_orb + H_rot_N + r_C x X_N)
+    a0, a1, a2 = tmtv(BN, h0, h1, h2)
+    k0, k1, k2 = tcross(x[X.r_BN_N], x[X.r_BN_N + 1], x[X.r_BN_N + 2], X0, X1, X2)
 
     put(out, O.r_BN_N, x[X.r_BN_N:X.omega_BN_B + 3])
     put(out, O.r_CN_N, r_CN_N)
-    put(out, O.v_CN_N, v_CN_N)
+    _set3(out, O.v_CN_N, v0, v1, v2)
     out[O.mass] = m_sc
-    put(out, O.r_CB_B, c)
-    put(out, O.inertia_C_B, I_C.ravel())
+    _set3(out, O.r_CB_B, c0, c1, c2)
+    d = c0 * c0 + c1 * c1 + c2 * c2  # I_C = I_B - m [c~][c~]^T = I_B - m (|c|^2 1 - c c^T)
+    for i, ci in enumerate((c0, c1, c2)):
+        for j, cj in enumerate((c0, c1, c2)):
+            s_ij = -cj * ci + d if i == j else -cj * ci
+            out[O.inertia_C_B + 3 * i + j] = mp.I_B[i, j] - m_sc * s_ij
     out[O.conserved_orbital_energy] = T_orb + m_sc * U_per_mass  # Basilisk totOrbEnergy
     out[O.conserved_rotational_energy] = T_rot
-    put(out, O.conserved_orbital_angular_momentum_N, H_orb)
-    put(out, O.conserved_rotational_angular_momentum_C_N, H_rot_N)
-    # everything inside the spacecraft, flow included:
-    put(out, O.conserved_linear_momentum_N, m_sc * v_CN_N + X_N)
-    put(out, O.conserved_angular_momentum_N, H_N)  # about N
+    _set3(out, O.conserved_orbital_angular_momentum_N, o0, o1, o2)
+    _set3(out, O.conserved_rotational_angular_momentum_C_N, R0, R1, R2)
+    # everything inside the spacecraft, flow included: p = m v_C + X_N, H_N
+    _set3(out, O.conserved_linear_momentum_N, m_sc * v0 + X0, m_sc * v1 + X1, m_sc * v2 + X2)
+    _set3(out, O.conserved_angular_momentum_N, (o0 + a0) + k0, (o1 + a1) + k1, (o2 + a2) + k2)
     put(out, O.exhaust_linear_momentum_N, exhaust_P)
     put(out, O.exhaust_angular_momentum_N, exhaust_H)
-    out[O.mass_rate] = mp.s[MDOT]
+    out[O.mass_rate] = mdot
+
+
+@njit(cache=True, inline="always")
+def _set3(out, o, v0, v1, v2):
+    out[o], out[o + 1], out[o + 2] = v0, v1, v2
