@@ -1,4 +1,11 @@
-"""Small 3-vector helpers for the jitted kernels (no allocation beyond the result)."""
+"""Small 3-vector helpers for the jitted kernels (no allocation beyond the result).
+
+They are plain compiled functions, not `inline="always"`: numba inlines such a function by
+copying and typing its IR again at every call site (some 50 ms each; these have over a
+hundred call sites), while a call to a compiled function is typed once per signature, and
+LLVM inlines the body anyway when it links the callers. A cold `propdyn run
+rocket-centrifugal` compiled 65.6 -> 43.1 s CPU (side by side) for 1.2-1.5 % more
+instructions per RHS evaluation (issue 12, bench/README.md)."""
 
 from __future__ import annotations
 
@@ -6,7 +13,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def cross(a, b):
     out = np.empty(3)
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -15,19 +22,7 @@ def cross(a, b):
     return out
 
 
-@njit(cache=True, inline="always")
-def skew_sq_T(a, b):
-    """[a~][b~]^T = (a.b) 1 - b a^T: the parallel-axis building block (eqs. 44-45, 48)."""
-    out = np.empty((3, 3))
-    d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-    for i in range(3):
-        for j in range(3):
-            out[i, j] = -b[i] * a[j]
-        out[i, i] += d
-    return out
-
-
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def add_skew(M, r, s, i0, j0):
     """M[i0:i0+3, j0:j0+3] += s [r~]."""
     M[i0 + 0, j0 + 1] -= s * r[2]
@@ -38,7 +33,7 @@ def add_skew(M, r, s, i0, j0):
     M[i0 + 2, j0 + 1] += s * r[0]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mv(A, v):
     """A v for a 3x3 matrix (numba's @ calls BLAS, far too slow at this size)."""
     out = np.empty(3)
@@ -47,7 +42,7 @@ def mv(A, v):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mtv(A, v):
     """A^T v for a 3x3 matrix."""
     out = np.empty(3)
@@ -56,7 +51,7 @@ def mtv(A, v):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def congruence_into(C, X, scale, out):
     """out = scale C^T X C, in place (no temporaries)."""
     for i in range(3):
@@ -110,13 +105,13 @@ def solve_in_place(A, b):
 
 # ---- allocation-free forms for the hot loops: 3-vectors as tuples (kept on the stack)
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tcross(a0, a1, a2, b0, b1, b2):
     """a x b on scalars: no array is made."""
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def add3(out, o, s, v0, v1, v2):
     """out[o:o+3] += s v."""
     out[o] += s * v0
@@ -124,7 +119,7 @@ def add3(out, o, s, v0, v1, v2):
     out[o + 2] += s * v2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def put(dst, o, src):
     """dst[o:o+len(src)] = src for a 1-d src, element by element. numba compiles, for every
     slice assignment from an array, a shape check whose error path formats both shapes
@@ -134,14 +129,14 @@ def put(dst, o, src):
         dst[o + i] = src[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def add_into(dst, o, src):
     """dst[o:o+len(src)] += src for a 1-d src (see put)."""
     for i in range(len(src)):
         dst[o + i] += src[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tmv(A, v0, v1, v2):
     """A v for a 3x3 array A and a vector given by its components."""
     return (A[0, 0] * v0 + A[0, 1] * v1 + A[0, 2] * v2,
@@ -149,7 +144,7 @@ def tmv(A, v0, v1, v2):
             A[2, 0] * v0 + A[2, 1] * v1 + A[2, 2] * v2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tmtv(A, v0, v1, v2):
     """A^T v."""
     return (A[0, 0] * v0 + A[1, 0] * v1 + A[2, 0] * v2,

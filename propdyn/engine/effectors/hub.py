@@ -178,6 +178,6 @@ def outputs(x, body, mp, mom, X_B, r_CN_N, U_per_mass, exhaust_P, exhaust_H, out
     out[O.mass_rate] = mdot
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _set3(out, o, v0, v1, v2):
     out[o], out[o + 1], out[o + 2] = v0, v1, v2
