@@ -80,6 +80,12 @@ class System(NamedTuple):
     f: np.ndarray  # (6,)
 
 
+# The first row (and column) of the translational and of the rotational block of System.M
+# and System.f, typed: a literal 0 or 3 passed to add3 or add_skew would compile each once
+# per value (issue 12).
+TRANS, ROT = np.int64(0), np.int64(3)
+
+
 def new_mass_props() -> MassProps:
     return MassProps(np.zeros((7, 3)), np.zeros((3, 3)), np.zeros(2))
 
@@ -122,18 +128,18 @@ def rigid_terms(mp, body, system):
         S[a, a] += mp.s[M]
         for c in range(3):
             S[3 + a, 3 + c] += mp.I_B[a, c]
-    add_skew(S, q, -1.0, 0, 3)
-    add_skew(S, q, 1.0, 3, 0)
+    add_skew(S, q, -1.0, TRANS, ROT)
+    add_skew(S, q, 1.0, ROT, TRANS)
     u0, u1, u2 = tcross(w0, w1, w2, q[0], q[1], q[2])
     t0, t1, t2 = tcross(w0, w1, w2, u0, u1, u2)
-    add3(f, 0, -1.0, t0, t1, t2)
+    add3(f, TRANS, -1.0, t0, t1, t2)
     h0, h1, h2 = tmv(mp.I_B, w0, w1, w2)
     t0, t1, t2 = tcross(w0, w1, w2, h0, h1, h2)
-    add3(f, 3, -1.0, t0, t1, t2)
+    add3(f, ROT, -1.0, t0, t1, t2)
     if body.full:  # the mass-variation terms
         t0, t1, t2 = tcross(w0, w1, w2, v[QP, 0], v[QP, 1], v[QP, 2])
-        add3(f, 0, -2.0, t0, t1, t2)
-        add3(f, 0, -1.0, v[QPP, 0], v[QPP, 1], v[QPP, 2])
-        add3(f, 3, -1.0, v[IBP_W, 0] + v[HP, 0], v[IBP_W, 1] + v[HP, 1], v[IBP_W, 2] + v[HP, 2])
+        add3(f, TRANS, -2.0, t0, t1, t2)
+        add3(f, TRANS, -1.0, v[QPP, 0], v[QPP, 1], v[QPP, 2])
+        add3(f, ROT, -1.0, v[IBP_W, 0] + v[HP, 0], v[IBP_W, 1] + v[HP, 1], v[IBP_W, 2] + v[HP, 2])
         t0, t1, t2 = tcross(w0, w1, w2, v[H, 0], v[H, 1], v[H, 2])
-        add3(f, 3, -1.0, t0, t1, t2)
+        add3(f, ROT, -1.0, t0, t1, t2)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from propdyn.engine.effectors.contract import NU, NUDOT
+from propdyn.engine.effectors.contract import NU, NUDOT, ROT
 from propdyn.engine.vec import add3, tcross
 
 
@@ -24,12 +24,17 @@ def _line(share, mu_ij, mudot_ij, r_src, rp_src, rN, a, b, momentum):
     m_ = share * mu_ij
     c0, c1, c2 = tcross(r_src[0], r_src[1], r_src[2], rN[0], rN[1], rN[2])
     if momentum:
-        add3(a, 0, m_, rN[0] - r_src[0], rN[1] - r_src[1], rN[2] - r_src[2])
-        add3(b, 0, m_, c0, c1, c2)
+        for k in range(3):
+            a[k] += m_ * (rN[k] - r_src[k])
+        b[0] += m_ * c0
+        b[1] += m_ * c1
+        b[2] += m_ * c2
         return
     md = share * mudot_ij
     d0, d1, d2 = tcross(rp_src[0], rp_src[1], rp_src[2], rN[0], rN[1], rN[2])
-    add3(a, 0, m_, c0, c1, c2)
+    a[0] += m_ * c0
+    a[1] += m_ * c1
+    a[2] += m_ * c2
     b[0] += md * c0 + m_ * d0
     b[1] += md * c1 + m_ * d1
     b[2] += md * c2 + m_ * d2
@@ -61,9 +66,9 @@ def coupled_terms(tk, pend, thr, A, fl, td, pd, body, system):
     hp = np.zeros(3)
     _all_lines(tk, pend, thr, A, fl, td, pd, h, hp, np.bool_(False))  # (np.bool_: one compile)
     w0, w1, w2 = body.omega[0], body.omega[1], body.omega[2]
-    add3(system.f, 3, -1.0, hp[0], hp[1], hp[2])
+    add3(system.f, ROT, -1.0, hp[0], hp[1], hp[2])
     t0, t1, t2 = tcross(w0, w1, w2, h[0], h[1], h[2])
-    add3(system.f, 3, -1.0, t0, t1, t2)
+    add3(system.f, ROT, -1.0, t0, t1, t2)
 
 
 @njit(cache=True)

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP
+from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP, ROT, TRANS
 from propdyn.engine.gnc.mrp import mrp_kinematics
 from propdyn.engine.layout import Field, Kind, field_offsets
 from propdyn.engine.vec import add3, add_into, cross, mv, put, tcross, tmtv
@@ -94,8 +94,8 @@ def momentum(hub, body, mom):
 @njit(cache=True, inline="always")
 def held_commands(force_B, torque_B, system):
     """Ideal control force and torque held over the segment, applied to the hub."""
-    add3(system.f, 0, 1.0, force_B[0], force_B[1], force_B[2])
-    add3(system.f, 3, 1.0, torque_B[0], torque_B[1], torque_B[2])
+    add3(system.f, TRANS, 1.0, force_B[0], force_B[1], force_B[2])
+    add3(system.f, ROT, 1.0, torque_B[0], torque_B[1], torque_B[2])
 
 
 @njit(cache=True, inline="always")

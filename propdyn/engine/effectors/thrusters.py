@@ -19,7 +19,9 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from propdyn.engine.effectors.contract import C, CDOT, FLOW_ROWS, MU, MUDOT, NU, NUDOT, Flows
+from propdyn.engine.effectors.contract import (
+    C, CDOT, FLOW_ROWS, MU, MUDOT, NU, NUDOT, ROT, TRANS, Flows,
+)
 from propdyn.engine.effectors.hub import X as HUB
 from propdyn.engine.effectors.pressurisation import (
     D_C_P, D_C_T, D_Q_P, D_Q_T, G_DP_DM, G_DT_DM, G_MDOT, G_P, G_T, PC_MODEL, PERF_CONSTANT,
@@ -175,17 +177,17 @@ def coupled_terms(thr, fl, body, system):
         e = thr.exhaust_B[j]
         F0, F1, F2 = s_F * e[0], s_F * e[1], s_F * e[2]
         fl.F[j, 0], fl.F[j, 1], fl.F[j, 2] = F0, F1, F2
-        add3(f, 0, 1.0, F0, F1, F2)
+        add3(f, TRANS, 1.0, F0, F1, F2)
         t0, t1, t2 = tcross(n0, n1, n2, F0, F1, F2)  # eq. 52: thrust torque about B
-        add3(f, 3, 1.0, t0, t1, t2)
+        add3(f, ROT, 1.0, t0, t1, t2)
         if body.full:
-            add3(f, 0, -fl.v[MUDOT, j], n0, n1, n2)
+            add3(f, TRANS, -fl.v[MUDOT, j], n0, n1, n2)
             t0, t1, t2 = tcross(w0, w1, w2, n0, n1, n2)
-            add3(f, 0, -2.0 * fl.v[MU, j], t0, t1, t2)
+            add3(f, TRANS, -2.0 * fl.v[MU, j], t0, t1, t2)
             rn2 = n0 * n0 + n1 * n1 + n2 * n2
             rnw = n0 * w0 + n1 * w1 + n2 * w2
             J0, J1, J2 = tmv(thr.disc_J_B[j], w0, w1, w2)
-            add3(f, 3, -fl.v[MU, j], rn2 * w0 - n0 * rnw + J0, rn2 * w1 - n1 * rnw + J1,
+            add3(f, ROT, -fl.v[MU, j], rn2 * w0 - n0 * rnw + J0, rn2 * w1 - n1 * rnw + J1,
                  rn2 * w2 - n2 * rnw + J2)
 
 
