@@ -282,7 +282,7 @@ class Page:
                               xytext=(2, -3), textcoords="offset points", rotation=90,
                               va="top", ha="left", fontsize=7,
                               color=f"C{k}" if self.overlay else EVENT_COLOUR,
-                              bbox={"facecolor": "white", "alpha": 0.7, "linewidth": 0,
+                              bbox={"facecolor": "white", "alpha": 0.9, "linewidth": 0,
                                     "pad": 0.5})
 
 
