@@ -15,7 +15,7 @@ from numba import njit
 from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP, ROT, TRANS
 from propdyn.engine.gnc.mrp import mrp_kinematics
 from propdyn.engine.layout import Field, Kind, field_offsets
-from propdyn.engine.vec import add3, add_into, cross, mv, put, tcross, tmtv
+from propdyn.engine.vec import add3, put, tcross, tmtv, tmv
 
 STATE = (
     Field("r_BN_N", (3,), "m", "position of body origin B from N, inertial frame"),
@@ -85,10 +85,16 @@ def mass_properties(hub, mp):
 @njit(cache=True)
 def momentum(hub, body, mom):
     """v_rel = omega x r_Bc: P += m v_rel, H += I_B omega, T += omega . I_B omega / 2."""
-    Ih_w = mv(_inertia_about_B(hub), body.omega)
-    add_into(mom.P, 0, hub.mass * cross(body.omega, hub.r_BcB_B))
-    add_into(mom.H, 0, Ih_w)
-    mom.T[0] += 0.5 * (body.omega @ Ih_w)
+    w, r = body.omega, hub.r_BcB_B
+    h0, h1, h2 = tmv(_inertia_about_B(hub), w[0], w[1], w[2])
+    k0, k1, k2 = tcross(w[0], w[1], w[2], r[0], r[1], r[2])
+    mom.P[0] += hub.mass * k0
+    mom.P[1] += hub.mass * k1
+    mom.P[2] += hub.mass * k2
+    mom.H[0] += h0
+    mom.H[1] += h1
+    mom.H[2] += h2
+    mom.T[0] += 0.5 * (w[0] * h0 + w[1] * h1 + w[2] * h2)
 
 
 @njit(cache=True, inline="always")

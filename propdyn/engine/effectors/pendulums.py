@@ -70,7 +70,7 @@ from numba import njit
 from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP
 from propdyn.engine.effectors.tanks import TK_MASS, TK_MDDOT, TK_MDOT
 from propdyn.engine.layout import Field, Kind, field_offsets
-from propdyn.engine.vec import cross as _cross, put
+from propdyn.engine.vec import cross as _cross, put, tcross
 
 COEF_SIZE = 14  # a_phi(3), b_phi(3), c_phi, a_theta(3), b_theta(3), c_theta
 SWITCH_THETA = np.pi / 4.0  # seed, "Reference system change": switch when |theta| reaches pi/4
@@ -174,8 +174,8 @@ def _add_point_mass_rows(M, f, mass, r, rho_phi, rho_theta, w, kappa, coef):
     B_j[2, 0] += mass * r[1]
     B_j[2, 1] -= mass * r[0]
     for k in range(3):
-        r_x_A = _cross(r, A_j[:, k])
-        r_x_B = _cross(r, B_j[:, k])
+        r_x_A = tcross(r[0], r[1], r[2], A_j[0, k], A_j[1, k], A_j[2, k])
+        r_x_B = tcross(r[0], r[1], r[2], B_j[0, k], B_j[1, k], B_j[2, k])
         for i in range(3):
             M[i, k] += A_j[i, k]
             M[i, 3 + k] += B_j[i, k]
@@ -194,7 +194,9 @@ def _relative_motion(y4, length, d_B, P_B, omega):
     r = np.empty(3)
     rp = np.empty(3)
     pendulum_kinematics(y4, length, d_B, P_B, r, rp)
-    v_rel = _cross(omega, r) + rp
+    v_rel = _cross(omega, r)
+    for i in range(3):  # (element loops here: numba compiles each array expression alone)
+        v_rel[i] += rp[i]
     return r, v_rel, _cross(r, v_rel)
 
 
@@ -228,14 +230,19 @@ def add_pendulum_terms(y4, mass, length, d_B, P_B, D_B, omega, M, f, coef,
     damper_force = np.empty(3)  # on the mass; torque about T is -l x (D l') (eq. 28, ERRATA 12)
     for i in range(3):
         damper_force[i] = -(D_B[i, 0] * rp[0] + D_B[i, 1] * rp[1] + D_B[i, 2] * rp[2])
-    kappa = _cross(omega, _cross(omega, r)) + 2.0 * _cross(omega, rp)  # eq. 19
+    kappa = _cross(omega, _cross(omega, r))  # + 2 omega x r' (eq. 19)
+    w_x_rp = _cross(omega, rp)
     w = _velocity_squared_acceleration(y4, length, P_B, e, u_phi)  # eq. 8
-    g = kappa + w - damper_force / mass
+    g = np.empty(3)
+    rho_phi, rho_theta = np.empty(3), np.empty(3)
+    for i in range(3):  # (element loops: numba compiles each array expression alone)
+        kappa[i] += 2.0 * w_x_rp[i]
+        g[i] = kappa[i] + w[i] - damper_force[i] / mass
+        rho_phi[i] = length * cth * u_phi[i]  # dr/dphi (eq. 7)
+        rho_theta[i] = length * u_theta[i]  # dr/dtheta (eq. 7)
     # eqs. 46-48, then 52-54 (derived); np.int64: a literal would compile it once per value
     _store_coefficients(coef, np.int64(0), u_phi, 1.0 / (length * cth), r, g)
     _store_coefficients(coef, np.int64(7), u_theta, 1.0 / length, r, g)
-    rho_phi = length * cth * u_phi  # dr/dphi (eq. 7)
-    rho_theta = length * u_theta  # dr/dtheta (eq. 7)
     _add_point_mass_rows(M, f, mass, r, rho_phi, rho_theta, w, kappa, coef)
     if mass_dot != 0.0 or mass_ddot != 0.0:
         add_pendulum_mass_flow_terms(y4, mass_dot, mass_ddot, length, d_B, P_B, omega, f)

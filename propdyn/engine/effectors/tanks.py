@@ -25,7 +25,7 @@ from propdyn.engine.effectors.contract import (
 from propdyn.engine.effectors.pressurisation import G_P, G_P_BOTTLE, G_T, G_V
 from propdyn.engine.effectors.tank_models import fuel_properties
 from propdyn.engine.layout import Field, Kind, field_offsets
-from propdyn.engine.vec import add_into, congruence_into, cross, mv, put, tcross
+from propdyn.engine.vec import congruence_into, put, tcross, tmv
 
 STATE = (Field("mass", (), "kg", "propellant mass"),)
 OUTPUTS = (
@@ -143,15 +143,21 @@ def mass_properties(tk, td, body, mp):
 def momentum(tk, td, body, mom):
     """v_rel = omega x r + r': P += m v_rel, H += I_Fc omega + m r x v_rel,
     T += omega . I_Fc omega / 2 + m |v_rel|^2 / 2."""
-    omega = body.omega
-    for i in range(tk.n):
+    w0, w1, w2 = body.omega[0], body.omega[1], body.omega[2]
+    for i in range(tk.n):  # (on scalars: numba compiles each array expression on its own)
         mr = tk.rigid_share[i] * td.m[TK_MASS, i]
-        r = td.r[0, i]
-        v = cross(omega, r) + td.r[1, i]
-        Iw = mv(td.I[0, i], omega)
-        add_into(mom.P, 0, mr * v)
-        add_into(mom.H, 0, Iw + mr * cross(r, v))
-        mom.T[0] += 0.5 * (omega @ Iw) + 0.5 * mr * (v @ v)
+        r, rp = td.r[0, i], td.r[1, i]
+        k0, k1, k2 = tcross(w0, w1, w2, r[0], r[1], r[2])
+        v0, v1, v2 = k0 + rp[0], k1 + rp[1], k2 + rp[2]
+        I0, I1, I2 = tmv(td.I[0, i], w0, w1, w2)
+        c0, c1, c2 = tcross(r[0], r[1], r[2], v0, v1, v2)
+        mom.P[0] += mr * v0
+        mom.P[1] += mr * v1
+        mom.P[2] += mr * v2
+        mom.H[0] += I0 + mr * c0
+        mom.H[1] += I1 + mr * c1
+        mom.H[2] += I2 + mr * c2
+        mom.T[0] += 0.5 * (w0 * I0 + w1 * I1 + w2 * I2) + 0.5 * mr * (v0 * v0 + v1 * v1 + v2 * v2)
 
 
 @njit(cache=True, inline="always")

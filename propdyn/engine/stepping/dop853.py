@@ -58,26 +58,34 @@ ERROR_EXPONENT = -1.0 / (7 + 1)  # DOP853's error estimator is of order 7
 MIN_RELATIVE_STEP = 1e-12  # a step below this fraction of t has collapsed
 
 
-@njit(cache=True)
-def _rms(v):
-    return np.sqrt(np.sum(v * v) / v.size)
-
-
 @njit(cache=True, inline="always")
 def initial_step(t0, y0, f0, t_bound, max_step, rtol, atol, m, seg, counters):
     """scipy's select_initial_step (Hairer, Norsett & Wanner II.4), error estimator order 7."""
     interval = abs(t_bound - t0)
     if interval == 0.0:
         return 0.0
+    # (element loops, in the order of scipy's array forms: numba compiles each array
+    # expression into a loop of its own, issue 12)
     n = m.at.i_exh  # dynamic states only, as in _error_norm
-    scale = atol + np.abs(y0[:n]) * rtol
-    d0 = _rms(y0[:n] / scale)
-    d1 = _rms(f0[:n] / scale)
+    s0 = s1 = 0.0
+    for i in range(n):  # rms of y0 / scale and of f0 / scale, scale = atol + |y0| rtol
+        scale = atol + abs(y0[i]) * rtol
+        a, b = y0[i] / scale, f0[i] / scale
+        s0 += a * a
+        s1 += b * b
+    d0, d1 = np.sqrt(s0 / n), np.sqrt(s1 / n)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, interval)
-    f1 = derivative(t0 + h0, y0 + h0 * f0, m, seg, np.empty(0))
+    y1 = np.empty(y0.size)
+    for i in range(y0.size):
+        y1[i] = y0[i] + h0 * f0[i]
+    f1 = derivative(t0 + h0, y1, m, seg, np.empty(0))
     counters[0] += 1
-    d2 = _rms((f1[:n] - f0[:n]) / scale) / h0
+    s2 = 0.0
+    for i in range(n):
+        c = (f1[i] - f0[i]) / (atol + abs(y0[i]) * rtol)
+        s2 += c * c
+    d2 = np.sqrt(s2 / n) / h0
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
