@@ -113,10 +113,12 @@ def pendulum_basis(y4, P_B):
     """(e, u_phi, u_theta) in B components (eq. 6 and its angle derivatives, see module doc)."""
     cphi, sphi = np.cos(y4[0]), np.sin(y4[0])
     cth, sth = np.cos(y4[1]), np.sin(y4[1])
-    p1, p2, p3 = P_B[0], P_B[1], P_B[2]
-    e = cth * cphi * p1 + cth * sphi * p2 - sth * p3  # eq. 6
-    u_phi = -sphi * p1 + cphi * p2  # eq. 37 (p2')
-    u_theta = -sth * cphi * p1 - sth * sphi * p2 - cth * p3  # derived: de/dtheta
+    e, u_phi, u_theta = np.empty(3), np.empty(3), np.empty(3)
+    for k in range(3):  # (element loops: numba compiles each array expression alone)
+        p1, p2, p3 = P_B[0, k], P_B[1, k], P_B[2, k]
+        e[k] = cth * cphi * p1 + cth * sphi * p2 - sth * p3  # eq. 6
+        u_phi[k] = -sphi * p1 + cphi * p2  # eq. 37 (p2')
+        u_theta[k] = -sth * cphi * p1 - sth * sphi * p2 - cth * p3  # derived: de/dtheta
     return e, u_phi, u_theta
 
 
@@ -137,11 +139,14 @@ def _velocity_squared_acceleration(y4, length, P_B, e, u_phi):
     cphi, sphi = np.cos(y4[0]), np.sin(y4[0])
     cth, sth = np.cos(y4[1]), np.sin(y4[1])
     phid, thd = y4[2], y4[3]
-    d2e_dphi2 = -cth * (cphi * P_B[0] + sphi * P_B[1])  # derived from eq. 6
-    d2e_dphidtheta = -sth * u_phi
-    d2e_dtheta2 = -e
-    return length * (phid * phid * d2e_dphi2 + 2.0 * phid * thd * d2e_dphidtheta
-                     + thd * thd * d2e_dtheta2)
+    w = np.empty(3)
+    for k in range(3):
+        d2e_dphi2 = -cth * (cphi * P_B[0, k] + sphi * P_B[1, k])  # derived from eq. 6
+        d2e_dphidtheta = -sth * u_phi[k]
+        d2e_dtheta2 = -e[k]
+        w[k] = length * (phid * phid * d2e_dphi2 + 2.0 * phid * thd * d2e_dphidtheta
+                         + thd * thd * d2e_dtheta2)
+    return w
 
 
 @njit(cache=True)
