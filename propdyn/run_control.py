@@ -134,10 +134,17 @@ def interruptible_compiles(nothing_to_lose: Callable[[], bool]) -> Iterator[None
     _raise_while_compiling = nothing_to_lose
     _compile_interrupt = None
     previous_hook = sys.unraisablehook
+    interrupted = False
 
-    def _quiet(unraisable) -> None:  # swallowed by a ctypes callback: handled as above
-        if not isinstance(unraisable.exc_value, CompileInterrupted):
-            previous_hook(unraisable)
+    def _quiet(unraisable) -> None:
+        # swallowed by a ctypes callback: handled as above; and, once a compile was
+        # interrupted, the finalizers of llvmlite objects it left half-built (their __del__
+        # fails, e.g. "'OutputString' object has no attribute '_ptr'", whenever the garbage
+        # collector gets to them): the user asked for the stop and has the failed result
+        if isinstance(unraisable.exc_value, CompileInterrupted) or (
+                (interrupted or _compile_interrupt is not None) and _in_llvmlite(unraisable)):
+            return
+        previous_hook(unraisable)
 
     sys.unraisablehook = _quiet
     try:
@@ -146,10 +153,22 @@ def interruptible_compiles(nothing_to_lose: Callable[[], bool]) -> Iterator[None
         reraise_compile_interrupt(exc)
         raise
     finally:
-        sys.unraisablehook = previous_hook
+        interrupted = _compile_interrupt is not None
+        if not interrupted:  # (else kept for the half-built objects, collected any time later)
+            sys.unraisablehook = previous_hook
         _raise_while_compiling = None
         _compile_interrupt = None
         event.unregister("numba:compile", listener)
+
+
+def _in_llvmlite(unraisable) -> bool:
+    """An unraisable exception from llvmlite's own code (a finalizer of its objects)."""
+    where = getattr(unraisable.object, "__module__", None) or ""
+    tb = unraisable.exc_traceback
+    while not where.startswith("llvmlite") and tb is not None:
+        where = tb.tb_frame.f_globals.get("__name__", "")
+        tb = tb.tb_next
+    return where.startswith("llvmlite")
 
 
 @contextmanager

@@ -154,3 +154,44 @@ def test_a_compile_interrupt_swallowed_by_a_callback_still_stops(monkeypatch):
     with pytest.raises(RuntimeError, match="not a signal"):  # no signal: the error stays
         with run_control.interruptible_compiles(lambda: True):
             raise RuntimeError("not a signal")
+
+
+def test_after_an_interrupted_compile_llvmlite_finalizers_stay_quiet(monkeypatch):
+    """The interrupt can land inside an llvmlite constructor; the half-built object's
+    __del__ then fails whenever it is collected, after the run has stopped ("Exception
+    ignored in ... 'OutputString' object has no attribute '_ptr'", seen in CI): that noise
+    is not shown; any other unraisable exception still is, and without an interrupt the
+    hook before is put back."""
+    import os
+    import signal
+    import sys
+    import types
+
+    seen = []
+    monkeypatch.setattr(sys, "unraisablehook", seen.append)
+    llvmlite_del = types.FunctionType((lambda self: None).__code__, {"__name__": "x"}, "__del__")
+    llvmlite_del.__module__ = "llvmlite.binding.ffi"
+    other_del = types.FunctionType((lambda self: None).__code__, {"__name__": "x"}, "__del__")
+    other_del.__module__ = "somewhere.else"
+
+    def unraisable(where):
+        error = AttributeError("'OutputString' object has no attribute '_ptr'")
+        return types.SimpleNamespace(exc_type=AttributeError, exc_value=error,
+                                     exc_traceback=None, err_msg=None, object=where)
+
+    with pytest.raises(run_control.CompileInterrupted):
+        with run_control.stop_on_signals(), \
+                run_control.interruptible_compiles(lambda: True):
+            monkeypatch.setattr(run_control, "_compiling", 1)  # inside a numba compilation
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5.0)  # the handler raises here
+    monkeypatch.setattr(run_control, "_compiling", 0)
+    run_control.reset()
+    sys.unraisablehook(unraisable(llvmlite_del))  # collected later: quiet
+    assert seen == []
+    sys.unraisablehook(unraisable(other_del))  # anything else: shown
+    assert len(seen) == 1 and seen[0].object is other_del
+    monkeypatch.setattr(sys, "unraisablehook", seen.append)
+    with run_control.interruptible_compiles(lambda: True):
+        pass
+    assert sys.unraisablehook == seen.append  # no interrupt: the hook before is back
