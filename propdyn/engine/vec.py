@@ -130,10 +130,9 @@ def put(dst, o, src):
 
 
 @njit(cache=True)
-def add_into(dst, o, src):
-    """dst[o:o+len(src)] += src for a 1-d src (see put)."""
-    for i in range(len(src)):
-        dst[o + i] += src[i]
+def set3(out, o, v0, v1, v2):
+    """out[o:o+3] = v, v given by its components."""
+    out[o], out[o + 1], out[o + 2] = v0, v1, v2
 
 
 @njit(cache=True)

@@ -15,7 +15,7 @@ from numba import njit
 from propdyn.engine.effectors.contract import M, MDOT, MR, Q, QP, ROT, TRANS
 from propdyn.engine.gnc.mrp import mrp_kinematics
 from propdyn.engine.layout import Field, Kind, field_offsets
-from propdyn.engine.vec import add3, put, tcross, tmtv, tmv
+from propdyn.engine.vec import add3, put, set3, tcross, tmtv, tmv
 
 STATE = (
     Field("r_BN_N", (3,), "m", "position of body origin B from N, inertial frame"),
@@ -164,9 +164,9 @@ def outputs(x, body, mp, mom, X_B, r_CN_N, U_per_mass, exhaust_P, exhaust_H, out
 
     put(out, O.r_BN_N, x[X.r_BN_N:X.omega_BN_B + 3])
     put(out, O.r_CN_N, r_CN_N)
-    _set3(out, O.v_CN_N, v0, v1, v2)
+    set3(out, O.v_CN_N, v0, v1, v2)
     out[O.mass] = m_sc
-    _set3(out, O.r_CB_B, c0, c1, c2)
+    set3(out, O.r_CB_B, c0, c1, c2)
     d = c0 * c0 + c1 * c1 + c2 * c2  # I_C = I_B - m [c~][c~]^T = I_B - m (|c|^2 1 - c c^T)
     for i, ci in enumerate((c0, c1, c2)):
         for j, cj in enumerate((c0, c1, c2)):
@@ -174,16 +174,11 @@ def outputs(x, body, mp, mom, X_B, r_CN_N, U_per_mass, exhaust_P, exhaust_H, out
             out[O.inertia_C_B + 3 * i + j] = mp.I_B[i, j] - m_sc * s_ij
     out[O.conserved_orbital_energy] = T_orb + m_sc * U_per_mass  # Basilisk totOrbEnergy
     out[O.conserved_rotational_energy] = T_rot
-    _set3(out, O.conserved_orbital_angular_momentum_N, o0, o1, o2)
-    _set3(out, O.conserved_rotational_angular_momentum_C_N, R0, R1, R2)
+    set3(out, O.conserved_orbital_angular_momentum_N, o0, o1, o2)
+    set3(out, O.conserved_rotational_angular_momentum_C_N, R0, R1, R2)
     # everything inside the spacecraft, flow included: p = m v_C + X_N, H_N
-    _set3(out, O.conserved_linear_momentum_N, m_sc * v0 + X0, m_sc * v1 + X1, m_sc * v2 + X2)
-    _set3(out, O.conserved_angular_momentum_N, (o0 + a0) + k0, (o1 + a1) + k1, (o2 + a2) + k2)
+    set3(out, O.conserved_linear_momentum_N, m_sc * v0 + X0, m_sc * v1 + X1, m_sc * v2 + X2)
+    set3(out, O.conserved_angular_momentum_N, (o0 + a0) + k0, (o1 + a1) + k1, (o2 + a2) + k2)
     put(out, O.exhaust_linear_momentum_N, exhaust_P)
     put(out, O.exhaust_angular_momentum_N, exhaust_H)
     out[O.mass_rate] = mdot
-
-
-@njit(cache=True)
-def _set3(out, o, v0, v1, v2):
-    out[o], out[o + 1], out[o + 2] = v0, v1, v2
