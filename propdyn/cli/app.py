@@ -9,6 +9,7 @@ matplotlib) is imported only when that command runs or its own --help is asked f
 
 from __future__ import annotations
 
+import gc
 import importlib
 
 import typer
@@ -133,8 +134,27 @@ def _root(
     """propdyn: variable-mass spacecraft dynamics from TOML scenarios."""
 
 
+# The interpreter's shutdown, and every full garbage collection of a run, traverses everything
+# a command imported (numba, llvmlite, pydantic's schema: some hundred thousand objects, 0.4 s
+# of a warm `propdyn run`; issue 12, bench/bench_startup.py). Frozen objects are not traversed.
+# Only when the command owns the process (the console script): an in-process caller (tests,
+# a notebook) keeps its own collector untouched.
+_owns_process = False
+
+
+def freeze_long_lived() -> None:
+    """After a command's heavy imports: they live until exit, later collections skip them."""
+    if _owns_process:
+        gc.freeze()
+
+
 def main() -> None:
+    global _owns_process
     from propdyn.run_control import exit_on_signals
 
     exit_on_signals()  # a signal before a command handles its own: exit 130/143, no traceback
-    app()
+    _owns_process = True
+    try:
+        app()
+    finally:
+        gc.freeze()  # nothing left to collect that matters: shutdown skips the whole heap

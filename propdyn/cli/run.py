@@ -17,6 +17,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from propdyn.cli.app import freeze_long_lived
 from propdyn.campaigns.single import MC_RUN_OPTION, select_mc_run
 from propdyn.cli.errors import BAD_INPUT_EXIT, STRICT_OPTION, check_plausible, fail_bad_input
 from propdyn.engine.output import RunStats
@@ -180,6 +181,7 @@ def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStoppe
     try:  # importing numba takes a second: a signal meanwhile stops the run at once
         with raise_on_signals():
             from propdyn.engine.simulate import compile_model, simulate  # heavy: only for run
+        freeze_long_lived()
     except Interrupted as stop:
         request_stop(str(stop), stop.exit_code)
         return _stopped(sink)
