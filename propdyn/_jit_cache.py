@@ -134,16 +134,20 @@ def engine_kernels(engine_dir: Path = ENGINE_DIR) -> list[Kernel]:
     return kernels
 
 
-def dynamics_form(tanks: bool, thrusters: bool, pendulums: bool, slaved: bool = False) -> str:
-    """The name `dynamics` is compiled and cached under for these kinds (present or not) and
-    for the steppers (`dynamics_...`) or slaved_dynamics' passes (`slaved_...`)."""
-    kinds = [kind for kind, present in (("tanks", tanks), ("thrusters", thrusters),
+def dynamics_form(tanks: bool, thrusters: bool, pendulums: bool, slaved: bool = False,
+                  pressure_fed: bool = False) -> str:
+    """The name `dynamics` is compiled and cached under for these kinds (present or not; with
+    `pressure_fed`, nozzles whose flow depends on their feed pressure) and for the steppers
+    (`dynamics_...`) or slaved_dynamics' passes (`slaved_...`)."""
+    nozzles = "pressure_fed_thrusters" if pressure_fed else "thrusters"
+    kinds = [kind for kind, present in (("tanks", tanks), (nozzles, thrusters),
                                         ("pendulums", pendulums)) if present]
     return f"{'slaved' if slaved else 'dynamics'}_{'_'.join(kinds) or 'rigid'}"
 
 
 def form_kernels(forms) -> list[Kernel]:
-    """The kernels of these forms of `dynamics`: (tanks, thrusters, pendulums, slaved) each."""
+    """The kernels of these forms of `dynamics`: (tanks, thrusters, pendulums, slaved,
+    pressure_fed) each."""
     text = FORMS_SOURCE.read_text(encoding="utf-8")
     found = _FORMS_DEF.search(text)
     if found is None:
@@ -220,8 +224,8 @@ class CacheStatus:
 
 def cache_status(forms=()) -> CacheStatus:
     """Which engine kernels numba would load from the cache, and which it would compile;
-    with the forms of `dynamics` given ((tanks, thrusters, pendulums, slaved) each: those
-    some scenarios need, form_kernels)."""
+    with the forms of `dynamics` given ((tanks, thrusters, pendulums, slaved, pressure_fed)
+    each: those some scenarios need, form_kernels)."""
     cache_dir = numba_cache_dir()
     version, digests = _numba_version(), {}
     cached, cold = [], []

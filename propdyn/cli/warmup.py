@@ -160,7 +160,7 @@ def warmup_cases() -> list[tuple[str, list[str]]]:
     return cases
 
 
-def warmup_forms() -> list[tuple[bool, bool, bool, bool]]:
+def warmup_forms() -> list[tuple[bool, bool, bool, bool, bool]]:
     """The forms of `dynamics` the warm-up compiles: those of every built-in (its kinds of
     effectors; the slaved passes of pointed burns, with or without [control])."""
     from propdyn.engine.compile import dynamics_forms
@@ -171,7 +171,8 @@ def warmup_forms() -> list[tuple[bool, bool, bool, bool]]:
         scenario = load_scenario(name).scenario
         forms += dynamics_forms(scenario)
         if scenario.control is not None and _has_pointed_burns(scenario):
-            forms.append((*forms[-1][:3], True))  # _warm_prescribed_pointing's
+            tanks, nozzles, pendulums, _, pressure_fed = forms[-1]  # _warm_prescribed_pointing's
+            forms.append((tanks, nozzles, pendulums, True, pressure_fed))
     return list(dict.fromkeys(forms))
 
 

@@ -51,23 +51,34 @@ class CompiledModel:
     leak_start: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n_thr,) inf: none
 
     @property
-    def dynamics_forms(self) -> list[tuple[bool, bool, bool, bool]]:
+    def dynamics_forms(self) -> list[tuple[bool, bool, bool, bool, bool]]:
         """The forms of `dynamics` its run compiles: (tanks, thrusters, pendulums present,
-        slaved passes) each (engine/dynamics._form, propdyn._jit_cache.form_kernels)."""
-        kinds = tuple(kind is not None for kind in self.kernel.kinds)
+        slaved passes, pressure-fed nozzles) each (engine/dynamics._form,
+        propdyn._jit_cache.form_kernels)."""
         spec = self.flight_software
         slaved = spec is not None and spec.law is None and bool(spec.pointings)
-        return [(*kinds, False)] + ([(*kinds, True)] if slaved else [])
+        return _forms(tuple(kind is not None for kind in self.kernel.kinds), slaved)
 
 
-def dynamics_forms(scenario) -> list[tuple[bool, bool, bool, bool]]:
+def dynamics_forms(scenario) -> list[tuple[bool, bool, bool, bool, bool]]:
     """CompiledModel.dynamics_forms of the scenario's model, without compiling it (which runs
-    a kernel): its kinds (leaks are nozzles) and whether burns are pointed without
-    [control]."""
-    kinds = (bool(scenario.tank), bool(scenario.thruster) or bool(_leak_nozzles(scenario)),
-             bool(scenario.pendulum))
+    a kernel): its kinds (leaks are nozzles; an orifice leak's flow, like a thruster's
+    performance other than constant, depends on the feed pressure) and whether burns are
+    pointed without [control]."""
+    leaks = _leak_nozzles(scenario)
+    pressure_fed = (any(th.performance.model != "constant" for th in scenario.thruster)
+                    or any(leak.perf_code != pf.PERF_CONSTANT for leak in leaks))
+    kinds = (bool(scenario.tank), bool(scenario.thruster) or bool(leaks),
+             bool(scenario.pendulum), pressure_fed)
     slaved = scenario.control is None and any(is_pointed(burn) for burn in scenario.burn)
-    return [(*kinds, False)] + ([(*kinds, True)] if slaved else [])
+    return _forms(kinds, slaved)
+
+
+def _forms(kinds, slaved: bool) -> list[tuple[bool, bool, bool, bool, bool]]:
+    """(tanks, thrusters, pendulums, False, pressure_fed), and the slaved passes' form."""
+    tanks, nozzles, pendulums, pressure_fed = kinds
+    return [(tanks, nozzles, pendulums, slaved_passes, pressure_fed)
+            for slaved_passes in ((False, True) if slaved else (False,))]
 
 
 def _vec(v) -> np.ndarray:
@@ -307,7 +318,7 @@ def compile_model(scenario, source: str | None = None) -> CompiledModel:
         gravity=grav, tanks=_tanks(tanks, pend), thrusters=thr, pendulums=pend,
         pressure=pressure_params(**_tank_gas(tanks), **perf),
         mass_model=MASS_MODELS[sim.mass_model], at=layout.offsets(),
-        kinds=kinds_present(len(tanks), len(thr_names), len(pendulums)))
+        kinds=kinds_present(len(tanks), len(thr_names), len(pendulums), thr.pressure_fed))
 
     initial = scenario.initial
     r0, v0 = _initial_translation(initial, grav.mu)

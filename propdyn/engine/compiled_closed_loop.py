@@ -37,7 +37,9 @@ from propdyn.engine.gnc.compiled_tick import (
     segment_throttles, tick,
 )
 from propdyn.engine.model import Segment, present_in
-from propdyn.engine.effectors.pressurisation import EVENT_EMPTY, next_tank_event
+from propdyn.engine.effectors.pressurisation import (
+    EVENT_EMPTY, affine_tank_event, next_tank_event,
+)
 from propdyn.engine.stepping.dop853 import dop853_segment
 from propdyn.engine.stepping.rk4 import rk4_segment
 from propdyn.engine.stepping.segment import (
@@ -114,8 +116,15 @@ def _tank_events(seg, x, m, empty, horizon):
 
 @overload(_tank_events, inline="always")
 def _tank_events_for(seg, x, m, empty, horizon):
-    if not present_in(m)[0]:
+    tanks, _, _, pressure_fed = present_in(m)
+    if not tanks:
         return lambda seg, x, m, empty, horizon: (np.inf, np.int64(-1), np.int64(-1))
+    if not pressure_fed:  # affine flows: the closed form, no tank-mass ODE compiled
+        def affine(seg, x, m, empty, horizon):
+            return affine_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,
+                                     x[m.at.i_tank:m.at.i_tank + m.tanks.n].copy(), m.pressure,
+                                     m.thrusters, empty, horizon)
+        return affine
 
     def events(seg, x, m, empty, horizon):
         return next_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,

@@ -38,7 +38,9 @@ from propdyn.engine.vec import cross, mtv, mv, put, solve_in_place
 
 # The kinds a form of `dynamics` is compiled with: its own globals (numba prunes a branch on
 # a global constant before typing), set by `_form`; these module values are never compiled.
-TANKS = THRUSTERS = PENDULUMS = True
+# PRESSURE_FED: a nozzle's flow depends on its feed pressure (the code of thrust and Isp
+# against pressure, a third of a thruster model's compile, only where it is used).
+TANKS = THRUSTERS = PENDULUMS = PRESSURE_FED = True
 
 
 # Each compiled (not inlined) call increments and decrements the reference count of every
@@ -60,7 +62,7 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
 
     Compiled code calls one of its forms (`_forms`): one per combination of the kinds with
     instances (m.kinds) and of the slaved passes, each without the code of what it does not
-    have (TANKS, THRUSTERS, PENDULUMS are the form's constants)."""
+    have (TANKS, THRUSTERS, PENDULUMS, PRESSURE_FED are the form's constants)."""
     if omegadot_in is None:
         if seg.point_mode != POINT_FREE:
             _slaved(t, x, m, seg, xdot, out, want_out, omegadot_in)
@@ -70,10 +72,13 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
     fl, td, pd, gd, mp, system = w.fl, w.td, w.pd, w.gas, w.mp, w.system  # filled in place
     body = Body(x[X.omega_BN_B:X.omega_BN_B + 3], mrp_to_dcm(x[X.sigma_BN:X.sigma_BN + 3]),
                 m.mass_model == MASS_MODEL_FULL)
-    if TANKS and (thr.pressure_fed or want_out):
+    if TANKS and (PRESSURE_FED or want_out):
         pressurisation.fill_gas(x, m.pressure, at, gd)  # tank gas from the masses (issue 16)
     if THRUSTERS:
-        thrusters.state(t, thr, m.pressure, seg.t0, seg.thr_a, seg.thr_b, A, fl, gd)  # outflows
+        thrusters.state(t, thr, seg.t0, seg.thr_a, seg.thr_b, A, fl)  # outflows
+        if PRESSURE_FED:  # full flows and exhaust speeds at the feed pressures
+            thrusters.pressure_fed_flows(t, thr, m.pressure, seg.t0, seg.thr_a, seg.thr_b, A,
+                                         fl, gd)
     if TANKS:
         tanks.state(x, tk, at, A, fl, td)  # fuel bodies
     if PENDULUMS:
@@ -142,17 +147,18 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
             pointing.outputs(at, aux, True, out)
 
 
-_FORMS: dict[tuple[tuple[bool, bool, bool], bool], pytypes.FunctionType] = {}
+_FORMS: dict[tuple[tuple[bool, bool, bool, bool], bool], pytypes.FunctionType] = {}
 
 
-def _form(kinds: tuple[bool, bool, bool], slaved: bool) -> pytypes.FunctionType:
-    """`dynamics`' Python function with the kinds (tanks, thrusters, pendulums present) as
-    constants of globals of its own, under a name of its own (numba caches a function by its
-    name: one entry per form, propdyn._jit_cache.dynamics_form)."""
+def _form(kinds: tuple[bool, bool, bool, bool], slaved: bool) -> pytypes.FunctionType:
+    """`dynamics`' Python function with the kinds (tanks, thrusters, pendulums present, the
+    nozzles pressure-fed) as constants of globals of its own, under a name of its own (numba
+    caches a function by its name: one entry per form, propdyn._jit_cache.dynamics_form)."""
     key = (kinds, slaved)
     if key not in _FORMS:
-        constants = dict(zip(("TANKS", "THRUSTERS", "PENDULUMS"), kinds))
-        name = dynamics_form(*kinds, slaved=slaved)
+        constants = dict(zip(("TANKS", "THRUSTERS", "PENDULUMS", "PRESSURE_FED"), kinds))
+        tanks, nozzles, pendulums, pressure_fed = kinds
+        name = dynamics_form(tanks, nozzles, pendulums, slaved=slaved, pressure_fed=pressure_fed)
         form = pytypes.FunctionType(dynamics.__code__, {**dynamics.__globals__, **constants},
                                     name, dynamics.__defaults__)
         form.__qualname__, form.__doc__ = name, dynamics.__doc__

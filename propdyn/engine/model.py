@@ -45,15 +45,17 @@ class Kinds(NamedTuple):
     tanks: bool | None
     thrusters: bool | None  # leaks are nozzles too
     pendulums: bool | None
+    pressure_fed: bool | None = None  # a nozzle's flow depends on its feed pressure (issue 16)
 
 
-def kinds_present(n_tank: int, n_thr: int, n_pend: int) -> Kinds:
-    return Kinds(True if n_tank else None, True if n_thr else None, True if n_pend else None)
+def kinds_present(n_tank: int, n_thr: int, n_pend: int, pressure_fed: bool = False) -> Kinds:
+    return Kinds(True if n_tank else None, True if n_thr else None, True if n_pend else None,
+                 True if pressure_fed else None)
 
 
-def present_in(model_type) -> tuple[bool, bool, bool]:
-    """In an @overload, from the numba type of a KernelModel: (tanks, thrusters, pendulums),
-    whether each kind has instances."""
+def present_in(model_type) -> tuple[bool, bool, bool, bool]:
+    """In an @overload, from the numba type of a KernelModel: (tanks, thrusters, pendulums,
+    pressure_fed), whether each kind has instances."""
     kinds = model_type.types[model_type.fields.index("kinds")]
     return tuple(not isinstance(k, types.NoneType) for k in kinds.types)
 

@@ -26,7 +26,7 @@ from propdyn.engine.model import POINT_FREE, Segment, new_workspace
 from propdyn.engine.output import MemorySink, Result, RunStats, Sink
 from propdyn.engine.dynamics import slaved_state
 from propdyn.engine.effectors.pressurisation import (
-    EVENT_EMPTY, EVENT_LOCKUP, corner_mass, next_tank_event,
+    EVENT_EMPTY, EVENT_LOCKUP, affine_tank_event, corner_mass, next_tank_event,
 )
 from propdyn.engine.schedule import breakpoints, mixing_at, throttles
 from propdyn.engine.series import SeriesWriter, conserved_quantities, series_layout
@@ -116,10 +116,10 @@ class _Run:
         """(tau, tank, kind): the first tank to run dry or lock up within `horizon`."""
         k = self.model.kernel
         if not k.tanks.n:
-            return np.inf, -1, -1  # (next_tank_event is then never compiled)
-        return next_tank_event(seg.t0, seg.thr_a, seg.thr_b, seg.A,
-                               x[self.model.layout.tanks].copy(), k.pressure, k.thrusters,
-                               self.empty, horizon)
+            return np.inf, -1, -1  # (no tank-event kernel is then compiled)
+        find = next_tank_event if k.kinds.pressure_fed else affine_tank_event
+        return find(seg.t0, seg.thr_a, seg.thr_b, seg.A, x[self.model.layout.tanks].copy(),
+                    k.pressure, k.thrusters, self.empty, horizon)
 
     def tank_event(self, x: np.ndarray, t: float, tank: int, kind: int) -> None:
         """At a tank event: its mass set exactly to the corner (0, or the lock-up mass)."""

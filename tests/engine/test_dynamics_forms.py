@@ -10,7 +10,7 @@ import subprocess
 import sys
 
 import pytest
-from builders import free_space
+from builders import free_space, multi_tank_spacecraft
 
 from propdyn import _jit_cache
 from propdyn.engine.compile import compile_model, dynamics_forms
@@ -19,10 +19,10 @@ from propdyn.scenarios.load import load_scenario
 
 
 @pytest.mark.parametrize("name, kinds, forms", [
-    ("gps-slosh", Kinds(None, None, True), [(False, False, True, False)]),
-    ("rocket-centrifugal", Kinds(True, True, None), [(True, True, False, False)]),
-    ("blowdown-stationkeeping", Kinds(True, True, None),
-     [(True, True, False, False), (True, True, False, True)]),  # its pointed burns
+    ("gps-slosh", Kinds(None, None, True, None), [(False, False, True, False, False)]),
+    ("rocket-centrifugal", Kinds(True, True, None, None), [(True, True, False, False, False)]),
+    ("blowdown-stationkeeping", Kinds(True, True, None, True),  # its blowdown thrusters
+     [(True, True, False, False, True), (True, True, False, True, True)]),  # pointed burns
 ])
 def test_a_model_says_which_kinds_it_has_and_which_forms_it_compiles(name, kinds, forms):
     scenario = load_scenario(name).scenario
@@ -37,49 +37,65 @@ def test_form_names():
     assert _jit_cache.dynamics_form(False, False, False) == "dynamics_rigid"
     assert _jit_cache.dynamics_form(True, True, True, slaved=True) == \
         "slaved_tanks_thrusters_pendulums"
+    assert _jit_cache.dynamics_form(True, True, False, pressure_fed=True) == \
+        "dynamics_tanks_pressure_fed_thrusters"
     [kernel] = _jit_cache.form_kernels([(False, False, True, False)] * 2)
     assert kernel.label == "engine/dynamics.dynamics_pendulums"
 
 
-# A rigid spacecraft in a fresh kernel cache: what its run compiled, and what the cache holds
-RIGID_RUN = """
+# A model in a fresh kernel cache: what its run compiled, and what the cache holds
+FRESH_RUN = """
 import json, sys
 from propdyn import _jit_cache
-from propdyn.engine.compile import compile_model, dynamics_forms
+from propdyn.engine.compile import compile_model
 from propdyn.engine.simulate import simulate
 from propdyn.scenarios.schema import Scenario
-from propdyn.engine.effectors import pendulums, pressurisation, tanks, thrusters, flow_lines
-from propdyn.engine.effectors import hub
+from propdyn.engine.effectors import (
+    flow_lines, hub, pendulums, pressurisation, tanks, thrusters,
+)
 from propdyn.engine.stepping import switches
 
-model = compile_model(Scenario.model_validate(json.loads(sys.argv[1])))
+doc, absent, present = json.loads(sys.argv[1])
+model = compile_model(Scenario.model_validate(doc))
 result = simulate(model)
-absent = [tanks.outputs, tanks.momentum, thrusters.outputs, thrusters.outflow_moment,
-          flow_lines.momentum, pendulums.outputs, pendulums.momentum,
-          pressurisation.next_tank_event, switches.switch_frames]
+functions = lambda names: [eval(name) for name in names]
 forms = [k.name for k in _jit_cache.form_kernels(model.dynamics_forms)]
 status = _jit_cache.cache_status(model.dynamics_forms)
 print(json.dumps({
     "status": result.status,
-    "compiled_absent": [f.py_func.__name__ for f in absent if f.signatures],
-    "compiled_hub": bool(hub.outputs.signatures),
+    "compiled_absent": [f.py_func.__name__ for f in functions(absent) if f.signatures],
+    "compiled_present": all(f.signatures for f in functions(present)),
     "forms": forms,
     "forms_cached": [k.name for k in status.cached if k.name in forms],
 }))
 """
+# the code of the pressure-fed nozzles: thrust and Isp at the feed, the tank-mass ODE
+PRESSURE_FED_CODE = ["thrusters.pressure_fed_flows", "pressurisation.full_throttle",
+                     "pressurisation.next_tank_event", "pressurisation.mass_rates"]
 
 
 @pytest.mark.slow
-def test_a_rigid_run_compiles_no_code_of_absent_kinds_and_caches_its_form(tmp_path):
-    doc = free_space(1.0)
-    assert not doc.get("tank") and not doc.get("thruster") and not doc.get("pendulum")
+@pytest.mark.parametrize("doc, absent, present, form", [
+    (free_space(1.0),  # rigid: no code of any effector kind
+     ["tanks.outputs", "tanks.momentum", "thrusters.outputs", "thrusters.outflow_moment",
+      "flow_lines.momentum", "pendulums.outputs", "pendulums.momentum",
+      "pressurisation.affine_tank_event", "switches.switch_frames", *PRESSURE_FED_CODE],
+     ["hub.outputs"], "dynamics_rigid"),
+    (multi_tank_spacecraft(2.0),  # tanks and constant-performance thrusters (firing at 1 s)
+     ["pendulums.outputs", "pendulums.momentum", "switches.switch_frames", *PRESSURE_FED_CODE],
+     ["hub.outputs", "tanks.outputs", "thrusters.outputs", "pressurisation.affine_tank_event"],
+     "dynamics_tanks_thrusters"),
+], ids=["rigid", "constant-thrust"])
+def test_a_run_compiles_no_code_of_absent_kinds_and_caches_its_form(tmp_path, doc, absent,
+                                                                    present, form):
+    assert not doc.get("pendulum")
     env = {**os.environ, "PROPDYN_CACHE_DIR": str(tmp_path / "cache")}
     env.pop("NUMBA_CACHE_DIR", None)
-    done = subprocess.run([sys.executable, "-c", RIGID_RUN, json.dumps(doc)], env=env,
-                          capture_output=True, text=True, timeout=900)
+    done = subprocess.run([sys.executable, "-c", FRESH_RUN, json.dumps([doc, absent, present])],
+                          env=env, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr
     found = json.loads(done.stdout.splitlines()[-1])
     assert found["status"] == "complete"
-    assert found["compiled_hub"]  # (the positive control: the cache was cold)
+    assert found["compiled_present"]  # (the positive control: the cache was cold)
     assert found["compiled_absent"] == []
-    assert found["forms"] == found["forms_cached"] == ["dynamics_rigid"]
+    assert found["forms"] == found["forms_cached"] == [form]

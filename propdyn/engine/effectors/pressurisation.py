@@ -249,26 +249,39 @@ def _targets(m0, ps, empty, target, kind):
 
 
 @njit(cache=True)
-def next_tank_event(t0, thr_a, thr_b, A, m0, ps, thr, empty, horizon):
-    """(tau, tank, kind): the first instant within `horizon` of t0 at which a live tank
-    reaches its next corner mass (kind EVENT_EMPTY or EVENT_LOCKUP), else (inf, -1, -1).
-    Affine flows: closed form (first_empty_time on m - target). Pressure-dependent flows:
-    the tank-mass ODE integrated (module note)."""
+def affine_tank_event(t0, thr_a, thr_b, A, m0, ps, thr, empty, horizon):
+    """next_tank_event where every flow is affine in time (no pressure-fed nozzle): the
+    closed form, first_empty_time on m - target. The engine calls it for models without
+    pressure-fed nozzles (model.Kinds.pressure_fed), which then compile no tank-mass ODE."""
     n = m0.shape[0]
     target = np.zeros(n)
     kind = np.full(n, -1, dtype=np.int64)
     _targets(m0, ps, empty, target, kind)
     best, who = np.inf, -1
+    nu = np.maximum(thr_a, 0.0) * thr.max_flow  # per unit share (thrusters.state)
+    nudot = thr_b * thr.max_flow
+    for i in range(n):
+        if kind[i] < 0:
+            continue
+        tau = first_empty_time(m0[i] - target[i], -(A[i] @ nu), -(A[i] @ nudot), horizon)
+        if tau < best:
+            best, who = tau, i
+    return best, who, (kind[who] if who >= 0 else -1)
+
+
+@njit(cache=True)
+def next_tank_event(t0, thr_a, thr_b, A, m0, ps, thr, empty, horizon):
+    """(tau, tank, kind): the first instant within `horizon` of t0 at which a live tank
+    reaches its next corner mass (kind EVENT_EMPTY or EVENT_LOCKUP), else (inf, -1, -1).
+    Affine flows: closed form (`affine_tank_event`). Pressure-dependent flows: the
+    tank-mass ODE integrated (module note)."""
     if not thr.pressure_fed:
-        nu = np.maximum(thr_a, 0.0) * thr.max_flow  # per unit share (thrusters.state)
-        nudot = thr_b * thr.max_flow
-        for i in range(n):
-            if kind[i] < 0:
-                continue
-            tau = first_empty_time(m0[i] - target[i], -(A[i] @ nu), -(A[i] @ nudot), horizon)
-            if tau < best:
-                best, who = tau, i
-        return best, who, (kind[who] if who >= 0 else -1)
+        return affine_tank_event(t0, thr_a, thr_b, A, m0, ps, thr, empty, horizon)
+    n = m0.shape[0]
+    target = np.zeros(n)
+    kind = np.full(n, -1, dtype=np.int64)
+    _targets(m0, ps, empty, target, kind)
+    best, who = np.inf, -1
     # pressure-dependent: is any live tank drained at all in this segment?
     drained = False
     for j in range(thr.n):

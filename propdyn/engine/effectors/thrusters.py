@@ -70,13 +70,13 @@ def new_data(n: int) -> Flows:
 
 
 @njit(cache=True, inline="always")
-def state(t, thr, ps, t0, thr_a, thr_b, A, fl, gd):
+def state(t, thr, t0, thr_a, thr_b, A, fl):
     """Per nozzle: `nu`, the flow each unit share of [A] delivers, and the outflow
     `mu = nu * feed`, feed = sum of the live shares: a nozzle loses the feed of an empty
     tank (its row of [A] is zeroed), the other tanks keep supplying their share. The
     segment's throttles are thr_a + thr_b (t - t0). A pressure-fed thruster's full flow
-    and exhaust speed come from its feed (gd: the tanks' gas, already filled; ps: their
-    performance, pressurisation.PressureParams)."""
+    and exhaust speed come from its feed: `pressure_fed_flows`, called after this in the
+    models that have one (dynamics' PRESSURE_FED)."""
     for j in range(thr.n):
         feed = 0.0
         for i in range(A.shape[0]):
@@ -92,8 +92,6 @@ def state(t, thr, ps, t0, thr_a, thr_b, A, fl, gd):
         fl.v[MU, j] = fl.v[NU, j] * feed
         fl.v[MUDOT, j] = fl.v[NUDOT, j] * feed
         fl.F[j, 0], fl.F[j, 1], fl.F[j, 2] = 0.0, 0.0, 0.0
-    if thr.pressure_fed:
-        pressure_fed_flows(t, thr, ps, t0, thr_a, thr_b, A, fl, gd)
 
 
 @njit(cache=True)

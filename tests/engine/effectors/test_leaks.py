@@ -178,3 +178,20 @@ def test_a_leaking_line_is_checked(change, path, words):
         scenario_from_data(doc)
     found = {p.path: p.reason for p in info.value.problems}
     assert path in found and words in found[path], found
+
+
+@pytest.mark.parametrize("leak, fed", [
+    ({"model": "orifice", "area": 2e-6, "direction_B": [0.0, 0.0, 1.0]}, True),
+    ({"model": "constant", "rate": 0.01, "speed": 40.0, "direction_B": [0.0, 0.0, 1.0]}, None),
+])
+def test_an_orifice_leak_makes_the_model_pressure_fed(leak, fed):
+    """An orifice's flow depends on the feed pressure: the model compiles the pressure-fed
+    form of `dynamics` (and the tank-mass ODE of the events); a constant leak does not. The
+    form said before compiling (the kernel-cache check, warm-up) is the one compiled."""
+    from propdyn.engine.compile import compile_model, dynamics_forms
+
+    scenario = build(leaking_craft(leak, duration=1.0))
+    model = compile_model(scenario)
+    assert model.kernel.kinds.pressure_fed is fed
+    assert model.dynamics_forms == dynamics_forms(scenario) == [(True, True, False, False,
+                                                                 bool(fed))]
