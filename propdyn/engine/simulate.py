@@ -202,7 +202,7 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
     first_end = bps[1] if len(bps) > 1 else model.duration
     run.ledger.mark(0.0, x)
     seg = run.segment(0.0, first_end)
-    writer.sample(0.0, outputs(0.0, x, k, seg, run.n_out))
+    _first_sample(run, seg, x, writer)
     t = 0.0
     for t_next in bps[1:]:
         while t < t_next:
@@ -230,6 +230,27 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
     run.ledger.mark(t, x)
     run.ledger.close(t, x)  # burns still on at the end of the run are cut there
     run.reached(t)
+
+
+def _first_sample(run: _Run, seg: Segment, x: np.ndarray, writer) -> None:
+    """The sample at t = 0, taken by the compiled stepper the run uses, called on the empty
+    stretch [0, 0] (it takes a sample due at its start): no kernel of its own to compile,
+    about 2 s of a cold first run (issue 12). scipy's RK45 takes it through `outputs`."""
+    k, s = run.model.kernel, run.model.settings
+    if s.method not in ("dop853", "rk4"):
+        writer.sample(0.0, outputs(0.0, x, k, seg, run.n_out))
+        return
+    counters = np.zeros(N_COUNTERS, dtype=np.int64)  # (its RHS evaluation is not the run's)
+    # the argument types of _advance_compiled's calls: the same specialisation
+    if s.method == "dop853":
+        n = dop853_segment(0.0, x, np.empty(0), 0.0, 0.0, k, seg, s.rtol, s.atol, s.max_step,
+                           run.samples, 0, run.buffer, 0, run.buffer_times,
+                           PENDULUM_SWITCH_LIMIT, counters, WORK_PER_CALL)[-1]
+    else:
+        n = rk4_segment(0.0, x, 0.0, s.step, k, seg, run.samples, 0, run.buffer, 0,
+                        run.buffer_times, PENDULUM_SWITCH_LIMIT, counters, WORK_PER_CALL,
+                        np.zeros(3))[-1]
+    writer.block(run.buffer_times[:n], run.buffer[:n])
 
 
 def _surface_impact(run: _Run, t: float, row: Callable[[], np.ndarray], writer) -> None:

@@ -196,7 +196,8 @@ def _error_norm(K, h, y, y_new, rtol, atol, n):
 @njit(cache=True)
 def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples, k,
                    buffer, n_rows, sample_times, switch_limit, counters, max_evals=0):
-    """Advance from t to t_end; samples[k:] are the sample times still to take.
+    """Advance from t to t_end; samples[k:] are the sample times still to take (>= t: one
+    at t itself is taken first, as the run's first sample is, simulate.py).
 
     Rows go to buffer[n_rows:], their times to sample_times. Returns
     (status, t, y, f, h_abs, k, n_rows). Pass f = empty and h_abs <= 0 to start afresh.
@@ -213,7 +214,32 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
     y, f = y.copy(), (np.empty(y.size) if stale else f.copy())
     y_new, f_new = np.empty(y.size), np.empty(y.size)
     at_bound = False  # stopped exactly on the last sample the buffer takes
+    # the step just taken, (t, t_new] with its interpolant F, whose samples up to t_last are
+    # due at the top of the loop; on entry an empty step at t (a sample at t itself is due)
+    t_new = t_last = t
+    h, t_event, kind, t_bound = 0.0, np.inf, NO_EVENT, t_end
+    F = np.empty((0, 0))
+    for i in range(y.size):
+        y_new[i] = y[i]
+    stepped = False
     while True:
+        # the samples due (one place: each inlined call of sample_row is compiled again)
+        while k < samples.size and samples[k] <= t_last and n_rows < n_buf:
+            ts = samples[k]
+            y_s = y_new if ts == t_new else dense_eval(F, t, h, y, ts)
+            sample_row(ts, y_s, m, seg, buffer[n_rows])
+            sample_times[n_rows] = ts
+            n_rows += 1
+            k += 1
+        if t_event < np.inf:
+            y_event = y_new if t_event == t_new else dense_eval(F, t, h, y, t_event)
+            return status_of(kind), t_event, y_event, np.empty(0), h_abs, k, n_rows
+        if stepped:
+            t = t_new
+            y, y_new = y_new, y
+            f, f_new = f_new, f
+            stale = apply_coordinate_switches(y, m, seg, switch_limit, counters)
+            at_bound = t_bound < t_end and t >= t_bound
         if stale:
             dynamics(t, y, m, seg, f, np.empty(0), np.bool_(False))
             counters[0] += 1
@@ -261,6 +287,7 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
             rejected = True
             counters[2] += 1
         counters[1] += 1
+        stepped = True
         F = np.empty((0, 0))
         t_event = np.inf  # an event inside the step ends the run there (events.py)
         kind = suspect(y, y_new, m.gravity.surface, seg.point_mode)
@@ -270,21 +297,4 @@ def dop853_segment(t, y, f, h_abs, t_end, m, seg, rtol, atol, max_step, samples,
             F = _dense_coefficients(K, t, y, y_new, f_new, h, m, seg, ys, counters)
         if kind != NO_EVENT:
             t_event = locate(kind, F, t, h, y, m.gravity.surface)
-        t_last = min(t_new, t_event)
-        # samples inside (t, t_last]
-        if k < samples.size and samples[k] <= t_last:
-            while k < samples.size and samples[k] <= t_last:
-                ts = samples[k]
-                y_s = y_new if ts == t_new else dense_eval(F, t, h, y, ts)
-                sample_row(ts, y_s, m, seg, buffer[n_rows])
-                sample_times[n_rows] = ts
-                n_rows += 1
-                k += 1
-        if t_event < np.inf:
-            y_event = y_new if t_event == t_new else dense_eval(F, t, h, y, t_event)
-            return status_of(kind), t_event, y_event, np.empty(0), h_abs, k, n_rows
-        t = t_new
-        y, y_new = y_new, y
-        f, f_new = f_new, f
-        stale = apply_coordinate_switches(y, m, seg, switch_limit, counters)
-        at_bound = t_bound < t_end and t >= t_bound
+        t_last = min(t_new, t_event)  # its samples, in (t, t_last], at the top of the loop

@@ -45,9 +45,15 @@ def rk4_segment(t, y, t_end, step, m, seg, samples, k, buffer, n_rows, sample_ti
     steps no longer than `step`). Returns (status, t, y, k, n_rows). With max_evals > 0 it
     returns PAUSED after about that much work, at the end of a step; `carry` (3,) then holds
     the stretch being stepped (its start, its number of steps, the steps done) so that the
-    resumed run takes exactly the steps of an uninterrupted one."""
+    resumed run takes exactly the steps of an uninterrupted one. A sample at t itself (the
+    run's first, simulate.py) is taken first."""
     n_buf = buffer.shape[0]
     evals0 = counters[0]
+    if k < samples.size and samples[k] == t and n_rows < n_buf:
+        sample_row(t, y, m, seg, buffer[n_rows])
+        sample_times[n_rows] = t
+        n_rows += 1
+        k += 1
     while t < t_end:
         stop = t_end
         is_sample = False

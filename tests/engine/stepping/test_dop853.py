@@ -96,3 +96,46 @@ def test_engine_import_leaves_scipy_integrate_and_optimize_unloaded():
             "print(sorted(m for m in ('scipy.integrate', 'scipy.optimize') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_a_sample_due_at_the_start_is_taken_first_by_both_steppers():
+    """The run's first sample comes from the stepper called on the empty stretch [t0, t0]
+    (simulate._first_sample: no kernel of its own to compile): the row is the diagnostics row
+    of the state as it is, exactly; called on a longer stretch, the stepper takes it first
+    and the later samples as before."""
+    from propdyn.engine.stepping.rk4 import rk4_segment
+    from propdyn.engine.stepping.segment import outputs
+
+    model = compile_model(build(multi_tank_spacecraft(30.0)))
+    run = _Run(model)
+    t0 = 1.4
+    seg = run.segment(t0, 4.0)
+    x0 = model.x0.copy()
+    expected = outputs(t0, x0, model.kernel, seg, run.n_out)
+    samples = np.array([t0, 2.0, 3.0])
+
+    def rows(t_end):
+        out = {}
+        for method in ("dop853", "rk4"):
+            c = np.zeros(N_COUNTERS, dtype=np.int64)
+            buffer, times = np.full((10, run.n_out), np.nan), np.full(10, np.nan)
+            if method == "dop853":
+                status, t, *_, k, n = dop853_segment(
+                    t0, x0.copy(), np.empty(0), 0.0, t_end, model.kernel, seg, 1e-10, 1e-12,
+                    np.inf, samples, 0, buffer, 0, times, PENDULUM_SWITCH_LIMIT, c)
+            else:
+                status, t, _, k, n = rk4_segment(
+                    t0, x0.copy(), t_end, 0.05, model.kernel, seg, samples, 0, buffer, 0,
+                    times, PENDULUM_SWITCH_LIMIT, c, 0, np.zeros(3))
+            assert status == REACHED_END and t == t_end
+            assert k == n
+            out[method] = times[:n], buffer[:n]
+        return out
+
+    for method, (times, buffer) in rows(t0).items():  # the empty stretch: that sample only
+        np.testing.assert_array_equal(times, [t0], err_msg=method)
+        np.testing.assert_array_equal(buffer[0], expected, err_msg=method)
+    for method, (times, buffer) in rows(3.5).items():
+        np.testing.assert_array_equal(times, samples, err_msg=method)
+        np.testing.assert_array_equal(buffer[0], expected, err_msg=method)
+        assert not np.array_equal(buffer[1], expected)
