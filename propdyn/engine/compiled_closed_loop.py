@@ -43,8 +43,8 @@ from propdyn.engine.effectors.pressurisation import (
 from propdyn.engine.stepping.dop853 import dop853_segment
 from propdyn.engine.stepping.rk4 import rk4_segment
 from propdyn.engine.stepping.segment import (
-    BUFFER_FULL, PAUSED, REACHED_END, SURFACE_IMPACT, VELOCITY_VANISHED, outputs, rhs,
-    sample_row,
+    BUFFER_FULL, PAUSED, REACHED_END, SURFACE_IMPACT, VELOCITY_VANISHED, derivative, outputs,
+    rhs, sample_row,
 )
 from propdyn.engine.stepping.switches import PENDULUM_SWITCH_LIMIT
 from propdyn.engine.vec import put
@@ -62,7 +62,7 @@ class Grid(NamedTuple):
 
 
 class Stepper(NamedTuple):
-    adaptive: bool  # DOP853; else RK4
+    """The integrator's settings; which integrator: closed_loop's argument `rk4`."""
     rtol: float
     atol: float
     max_step: float
@@ -149,10 +149,12 @@ def _tick_pending(t, grid, fsw):
 
 
 @njit(cache=True)
-def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, stepper, samples,
-                k, buffer, held, sample_times, switch_limit, counters, segments, max_evals,
-                empty, inside, carry):
-    """Advance from t towards t_end (see the module note). `f`, `h`: the derivative at t of
+def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, stepper, rk4,
+                samples, k, buffer, held, sample_times, switch_limit, counters, segments,
+                max_evals, empty, inside, carry):
+    """Advance from t towards t_end (see the module note). `rk4`: None for DOP853 (numba
+    prunes a branch on an argument that is None: a DOP853 run compiles no RK4 loop, 6-7 s of
+    a cold first run), True for RK4. `f`, `h`: the derivative at t of
     an interrupted segment (else empty) and the step-size estimate carried over (<= 0:
     estimate one); samples[k:] are still to take; `empty` marks the dry tanks; `segments`
     (1,) counts the segments integrated; `inside` (5,) is the segment a pause or a full
@@ -183,7 +185,8 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
             a_N = np.zeros(3)
             if needs_acceleration(t, law, pointings):
                 before = segment_between(t, t_next, base, law, busy, fsw)
-                a_N = rhs(t, x, m, before)[X.v_BN_N:X.v_BN_N + 3]
+                # (inlined: segment.rhs, a compiled call, would be a kernel of its own)
+                a_N = derivative(t, x, m, before, np.empty(0))[X.v_BN_N:X.v_BN_N + 3]
                 counters[0] += 1
             if law.feed_pressure:  # (tested here too: the call alone passes model and segment)
                 read_thrusts(x, m, base, law, fsw)
@@ -227,7 +230,7 @@ def closed_loop(t, x, f, h, t_end, m, base, law, pointings, busy, fsw, grid, ste
                 and t_stop == fsw.counts[N_TICKS] * grid.period):
             visible = samples[:j]
         left = max_evals - (counters[0] - evals0) if max_evals > 0 else 0
-        if stepper.adaptive:
+        if rk4 is None:
             st, t, x, f, h, k, n_rows = dop853_segment(
                 t, x, f, h, t_stop, m, seg, stepper.rtol, stepper.atol, stepper.max_step,
                 visible, k, buffer, n_rows, sample_times, switch_limit, counters, left)
@@ -274,8 +277,8 @@ class ClosedLoop:
         self.law, self.pointings, self.busy, self.fsw = from_spec(spec, mode)
         self.grid = tick_grid(spec.law.period, model.duration, spec.law.ramp_time)
         s = model.settings
-        self.stepper = Stepper(s.method == "dop853", float(s.rtol), float(s.atol),
-                               float(s.max_step), float(s.step))
+        self.stepper = Stepper(float(s.rtol), float(s.atol), float(s.max_step), float(s.step))
+        self.rk4 = None if s.method == "dop853" else True  # (closed_loop's argument)
         self.rate_watch = _RateWatch(DETUMBLE_RATE)
         self.spells: list[tuple[float, str]] = []
         self.h = 0.0  # the integrator's step-size estimate, carried across calls
@@ -292,9 +295,9 @@ class ClosedLoop:
         held = self._held(len(buf))
         status, t, x, self.f, self.h, self.k, n, tank = closed_loop(
             t, x, self.f, self.h, t_end, run.model.kernel, base, self.law, self.pointings,
-            self.busy, self.fsw, self.grid, self.stepper, run.samples, self.k, buf, held,
-            times, PENDULUM_SWITCH_LIMIT, counters, self.segments, max_evals, run.empty,
-            self.inside, self.carry)
+            self.busy, self.fsw, self.grid, self.stepper, self.rk4, run.samples, self.k,
+            buf, held, times, PENDULUM_SWITCH_LIMIT, counters, self.segments, max_evals,
+            run.empty, self.inside, self.carry)
         if n:
             rows = np.hstack([buf[:n], held[:n]])
             self.rate_watch.observe(times[:n], np.linalg.norm(rows[:, O.omega_BN_B:O.omega_BN_B + 3], axis=1))

@@ -53,10 +53,14 @@ from propdyn.scenarios.schema import Scenario
 from propdyn.engine.effectors import (
     flow_lines, hub, pendulums, pressurisation, tanks, thrusters,
 )
-from propdyn.engine.stepping import switches
+from propdyn.engine.stepping import rk4, segment, switches
+from propdyn.scenarios.load import load_scenario
 
 doc, absent, present = json.loads(sys.argv[1])
-model = compile_model(Scenario.model_validate(doc))
+# a document, or a built-in's name
+scenario = (load_scenario(doc).scenario if isinstance(doc, str) else
+            Scenario.model_validate(doc))
+model = compile_model(scenario)
 result = simulate(model)
 functions = lambda names: [eval(name) for name in names]
 forms = [k.name for k in _jit_cache.form_kernels(model.dynamics_forms)]
@@ -85,10 +89,15 @@ PRESSURE_FED_CODE = ["thrusters.pressure_fed_flows", "pressurisation.full_thrott
      ["pendulums.outputs", "pendulums.momentum", "switches.switch_frames", *PRESSURE_FED_CODE],
      ["hub.outputs", "tanks.outputs", "thrusters.outputs", "pressurisation.affine_tank_event"],
      "dynamics_tanks_thrusters"),
-], ids=["rigid", "constant-thrust"])
+    ("detumble",  # the compiled closed loop under DOP853: no RK4 loop, no kernel of rhs
+     # (full_throttle: in every closed loop, for control.mapping_thrust = "feed_pressure")
+     ["rk4.rk4_segment", "segment.hermite", "segment.rhs",
+      *(name for name in PRESSURE_FED_CODE if name != "pressurisation.full_throttle")],
+     ["thrusters.outputs", "pressurisation.affine_tank_event"], "dynamics_tanks_thrusters"),
+], ids=["rigid", "constant-thrust", "closed-loop"])
 def test_a_run_compiles_no_code_of_absent_kinds_and_caches_its_form(tmp_path, doc, absent,
                                                                     present, form):
-    assert not doc.get("pendulum")
+    assert isinstance(doc, str) or not doc.get("pendulum")
     env = {**os.environ, "PROPDYN_CACHE_DIR": str(tmp_path / "cache")}
     env.pop("NUMBA_CACHE_DIR", None)
     done = subprocess.run([sys.executable, "-c", FRESH_RUN, json.dumps([doc, absent, present])],
