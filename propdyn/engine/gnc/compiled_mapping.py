@@ -148,7 +148,7 @@ def _remove_fuel_weight_bias(A, G, b, F):
     return F
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def least_net_force_unit(A, G, b, available):
     """F >= 0 (zero where not available) minimising |G F| with A F = b, |b| = 1, ties to the
     least |F| (eq. 75). Returns (F, feasible)."""
@@ -188,7 +188,7 @@ def least_net_force_unit(A, G, b, available):
     return F, True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _least_thrust_among_minimisers(A, G, b, F):
     """Eq. 75's tie-break made exact: of the F >= 0 with A F = b and the optimal net force
     [G] F (unique: |y|^2 is strictly convex in y = [G] F), the least |F|:
@@ -273,7 +273,7 @@ def scale_into_limits(F, max_thrust):
     return factor
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def box_qp(Q, c, upper, x0, max_iter):
     """x minimising 1/2 x^T Q x + c^T x subject to 0 <= x <= upper, Q positive definite.
 
@@ -325,7 +325,7 @@ def box_qp(Q, c, upper, x0, max_iter):
     return x, False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def torque_priority_thrust(u_B, D, G, max_thrust, available, x0):
     """minimise |[D] F - u|^2 + eps s^2 (|[G] F|^2 + |F|^2), 0 <= F <= F_max, F = 0 where not
     available (s: the largest torque arm |d_k|, so eps is relative)."""
@@ -341,7 +341,7 @@ def torque_priority_thrust(u_B, D, G, max_thrust, available, x0):
     return F
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def map_torque(u_B, D, G, max_thrust, available, unit_thrust, feasible, mode, out):
     """Thrusts F (out, newtons) for the torque request u_B: eq. 77 with the plan for the
     current availability, then the thrust limits (SATURATE_SCALE or TORQUE_PRIORITY). A

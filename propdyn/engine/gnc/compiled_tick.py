@@ -233,7 +233,7 @@ def velocity_undefined(t, v_N, law, pointings):
     return follows_velocity(t, law, pointings) and np.sqrt(v_N @ v_N) <= VELOCITY_FLOOR
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _control(t, sigma_BN, omega_BN_B, sigma_RN, omega_RN_N, law, busy, state):
     """Steps 2-4 of the tick; returns the LIMIT_* mask of the limits the command met."""
     sigma_BR, omega_BR_B = tracking_errors(sigma_BN, omega_BN_B, sigma_RN, omega_RN_N)
@@ -295,7 +295,11 @@ def _count(t, limits, state):
     state.last_tick[0] = t
 
 
-@njit(cache=True)
+# Compile time (issue 12): numba compiles every called function into a library of its own, and
+# optimises and generates code for it again with everything it links, at each level. The tick,
+# its control step and the mapping functions called from one place are therefore inlined into
+# their single caller (the compiled closed loop): a cold detumble 93 -> 76 s in one process.
+@njit(cache=True, inline="always")
 def tick(t, r_N, v_N, a_N, sigma_BN, omega_BN_B, law, pointings, busy, state):
     """One flight-software tick at t (see the module note): TICK_CONTROL, TICK_IDLE
     without a [control] law (pointed burns are then slaved, not ticked: rhs.py), or
