@@ -66,10 +66,8 @@ def dynamics_forms(scenario) -> list[tuple[bool, bool, bool, bool, bool]]:
     performance other than constant, depends on the feed pressure) and whether burns are
     pointed without [control]."""
     leaks = _leak_nozzles(scenario)
-    pressure_fed = (any(th.performance.model != "constant" for th in scenario.thruster)
-                    or any(leak.perf_code != pf.PERF_CONSTANT for leak in leaks))
     kinds = (bool(scenario.tank), bool(scenario.thruster) or bool(leaks),
-             bool(scenario.pendulum), pressure_fed)
+             bool(scenario.pendulum), _pressure_fed(_perf_codes(scenario.thruster, leaks)))
     slaved = scenario.control is None and any(is_pointed(burn) for burn in scenario.burn)
     return _forms(kinds, slaved)
 
@@ -79,6 +77,18 @@ def _forms(kinds, slaved: bool) -> list[tuple[bool, bool, bool, bool, bool]]:
     tanks, nozzles, pendulums, pressure_fed = kinds
     return [(tanks, nozzles, pendulums, slaved_passes, pressure_fed)
             for slaved_passes in ((False, True) if slaved else (False,))]
+
+
+def _perf_codes(thrusters, leaks) -> np.ndarray:
+    """Each nozzle's pressure_formulas.PERFORMANCE_MODELS code: the thrusters', then the
+    leaks' (an orifice's flow follows the feed pressure)."""
+    return np.array([pf.PERFORMANCE_MODELS.index(th.performance.model) for th in thrusters]
+                    + [leak.perf_code for leak in leaks], dtype=np.int64)
+
+
+def _pressure_fed(perf_codes: np.ndarray) -> bool:
+    """Some nozzle's flow depends on its feed pressure (model.Kinds.pressure_fed)."""
+    return bool(np.any(perf_codes != pf.PERF_CONSTANT))
 
 
 def _vec(v) -> np.ndarray:
@@ -189,8 +199,7 @@ def _thrusters(thrusters, leaks=()) -> tuple[ThrusterParams, dict, np.ndarray]:
     c = np.array([th.isp * G0 for th in thrusters] + [lk.speed for lk in leaks])
     perf = _performance(thrusters)
     k = len(thrusters)
-    perf["perf_model"] = np.concatenate([perf["perf_model"],
-                                         [lk.perf_code for lk in leaks]]).astype(np.int64)
+    perf["perf_model"] = _perf_codes(thrusters, leaks)
     for key in ("table", "table_n", "extrapolate", "poly", "t_ref"):
         pad = np.zeros((len(leaks), *perf[key].shape[1:]), dtype=perf[key].dtype)
         perf[key] = np.concatenate([perf[key], pad])
@@ -203,7 +212,7 @@ def _thrusters(thrusters, leaks=()) -> tuple[ThrusterParams, dict, np.ndarray]:
         exhaust_speed=c,
         disc_J_B=np.array([nozzle_disc_moment(e[j], th.exit_radius)
                            for j, th in enumerate(nozzles)]).reshape(n, 3, 3),
-        pressure_fed=bool(np.any(perf["perf_model"] != pf.PERF_CONSTANT)))
+        pressure_fed=_pressure_fed(perf["perf_model"]))
     ramp = np.array([float(th.ramp_time) if th.model == "ramping" else 0.0 for th in thrusters]
                     + [0.0] * len(leaks))
     return params, perf, ramp
@@ -227,8 +236,7 @@ def _performance(thrusters) -> dict:
         elif p.model == "polynomial":
             poly[j] = p.coefficients()
             t_ref[j] = p.reference_temperature_C
-    codes = np.array([pf.PERFORMANCE_MODELS.index(p.model) for p in perfs], dtype=np.int64)
-    return dict(perf_model=codes.reshape(n), table=table, table_n=table_n,
+    return dict(perf_model=_perf_codes(thrusters, ()), table=table, table_n=table_n,
                 extrapolate=extrapolate, poly=poly, t_ref=t_ref)
 
 
