@@ -73,10 +73,10 @@ def dynamics_forms(scenario) -> list[tuple[bool, bool, bool, bool, bool]]:
 
 
 def _forms(kinds, slaved: bool) -> list[tuple[bool, bool, bool, bool, bool]]:
-    """(tanks, thrusters, pendulums, False, pressure_fed), and the slaved passes' form."""
+    """[(tanks, thrusters, pendulums, slaved, pressure_fed)]: one form, the slaved passes'
+    in a run with pointed burns (engine/dynamics._pointed)."""
     tanks, nozzles, pendulums, pressure_fed = kinds
-    return [(tanks, nozzles, pendulums, slaved_passes, pressure_fed)
-            for slaved_passes in ((False, True) if slaved else (False,))]
+    return [(tanks, nozzles, pendulums, slaved, pressure_fed)]
 
 
 def _perf_codes(thrusters, leaks) -> np.ndarray:

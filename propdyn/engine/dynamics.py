@@ -58,15 +58,17 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
     slaved_dynamics' own passes give `omegadot_in` and `aux`: omegadot is then
     `omegadot_in` (the attitude is slaved) and `aux` receives what it needs
     (effectors/pointing.py). Whether they are given is decided when compiling (numba
-    prunes a branch on an argument that is None).
+    prunes a branch on an argument that is None); where given, a segment with point_mode
+    POINT_FREE leaves them unused (`_pointed`: the coasts of a run with pointed burns).
 
     Compiled code calls one of its forms (`_forms`): one per combination of the kinds with
     instances (m.kinds) and of the slaved passes, each without the code of what it does not
     have (TANKS, THRUSTERS, PENDULUMS, PRESSURE_FED are the form's constants)."""
-    if omegadot_in is None:
+    if omegadot_in is None:  # (a run without pointed burns: `_forms`)
         if seg.point_mode != POINT_FREE:
-            _slaved(t, x, m, seg, xdot, out, want_out, omegadot_in)
-            return
+            # a Segment built by hand with a point_mode but without point_R: say so rather
+            # than leave xdot unwritten
+            raise ValueError("a segment with prescribed pointing (point_mode) needs point_R")
     at, hb, tk, thr, pend = m.at, m.hub, m.tanks, m.thrusters, m.pendulums
     A, P_B, w = seg.A, seg.pend_P_B, seg.work
     fl, td, pd, gd, mp, system = w.fl, w.td, w.pd, w.gas, w.mp, w.system  # filled in place
@@ -101,14 +103,14 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
     hub.held_commands(seg.force_B, seg.torque_B, system)
 
     # solve for the non-gravitational acceleration of B and omegadot; gravity at C
-    if omegadot_in is not None:  # (the slaved passes' form: pruned in the steppers')
-        sol = pointing.solve_slaved(system, omegadot_in, aux)
-    else:
+    if omegadot_in is None or seg.point_mode == POINT_FREE:
         sol = solve_in_place(system.M, system.f)  # (the system is rebuilt at every call)
+    else:  # a slaved pass (pruned in the form of runs without pointed burns)
+        sol = pointing.solve_slaved(system, omegadot_in, aux)
     m_sc = mp.s[M]
     g_N, r_CN_N = gravity.at_centre_of_mass(m.gravity, x[X.r_BN_N:X.r_BN_N + 3], body.BN,
                                             mp.v[Q], m_sc)
-    if THRUSTERS and aux is not None:
+    if THRUSTERS and aux is not None and seg.point_mode != POINT_FREE:
         pointing.record(thr, fl, m_sc, mp.s[MDOT], r_CN_N, aux)
 
     hub.derivatives(x, body, sol, g_N, xdot)
@@ -141,7 +143,7 @@ def dynamics(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
             thrusters.outputs(x, thr, at, fl, A, gd, out)
         if PENDULUMS:
             pendulums.outputs(x, pend, at, pd, out)
-        if aux is None:
+        if aux is None or seg.point_mode == POINT_FREE:
             pointing.outputs(at, xdot, False, out)  # (aux unused: any float array)
         else:
             pointing.outputs(at, aux, True, out)
@@ -168,39 +170,27 @@ def _form(kinds: tuple[bool, bool, bool, bool], slaved: bool) -> pytypes.Functio
 
 @overload(dynamics, jit_options={"cache": True})
 def _forms(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
-    """The form for m's kinds (model.Kinds: a kind is absent when its type is None) and for
-    the steppers (omegadot_in not given) or slaved_dynamics' passes (given): a dispatcher of
-    its own for each, so that slaved_dynamics calling `dynamics` is no recursive call (which
-    numba's cache does not link: that kernel crashed once loaded)."""
+    """The form for m's kinds (model.Kinds: a kind is absent when its type is None). A run
+    with pointed burns (its segments' point_R an array; None elsewhere) compiles one form,
+    the slaved passes' (`omegadot_in` and `aux` given), which its steppers reach through
+    `_pointed`: a dispatcher of its own, so that slaved_dynamics calling `dynamics` is no
+    recursive call (which numba's cache does not link: that kernel crashed once loaded)."""
     given = omegadot_in is not None and not isinstance(omegadot_in,
                                                        (types.NoneType, types.Omitted))
+    if not given and not isinstance(seg.types[seg.fields.index("point_R")], types.NoneType):
+        return _pointed
     return _form(present_in(m), given)
 
 
-def _slaved(t, x, m, seg, xdot, out, want_out, omegadot_in):
-    """slaved_dynamics, compiled only into the kernels of runs with pointed burns (their
-    segments' point_R is an array; None elsewhere, and this is never reached there)."""
-
-
-@overload(_slaved, jit_options={"cache": True})
-def _slaved_for(t, x, m, seg, xdot, out, want_out, omegadot_in):
-    if not isinstance(omegadot_in, (types.NoneType, types.Omitted)):
-        # slaved_dynamics' own forms never take this branch; typed as nothing so that no
-        # compile path of them can reach slaved_dynamics again (a recursive call, which
-        # numba's cache cannot link)
-        def given(t, x, m, seg, xdot, out, want_out, omegadot_in):
-            pass
-        return given
-    if isinstance(seg.types[seg.fields.index("point_R")], types.NoneType):
-        def no_pointing(t, x, m, seg, xdot, out, want_out, omegadot_in):
-            # a Segment built by hand with a point_mode but without point_R: say so rather
-            # than leave xdot unwritten
-            raise ValueError("a segment with prescribed pointing (point_mode) needs point_R")
-        return no_pointing
-
-    def pointing(t, x, m, seg, xdot, out, want_out, omegadot_in):
+def _pointed(t, x, m, seg, xdot, out, want_out, omegadot_in=None, aux=None):
+    """`dynamics` in a run with pointed burns: slaved_dynamics while a pointed burn is on;
+    otherwise the slaved passes' form with nothing slaved (point_mode POINT_FREE: omegadot
+    solved for, `omegadot_in` and `aux` unused, xdot standing in for both), so that such a
+    run compiles one form of `dynamics`, not two."""
+    if seg.point_mode != POINT_FREE:
         slaved_dynamics(t, x, m, seg, xdot, out, want_out, np.zeros(AUX_SIZE))
-    return pointing
+    else:
+        dynamics(t, x, m, seg, xdot, out, want_out, xdot, xdot)
 
 
 @njit(cache=True)

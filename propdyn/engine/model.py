@@ -136,7 +136,7 @@ class Segment(NamedTuple):
     # prescribed pointing of a burn (no [control]): the attitude is slaved (effectors/pointing)
     point_mode: int = 0  # POINT_FREE, POINT_VELOCITY ([BN] = point_R [PN](r_B, v_B)), POINT_FIXED
     # (3, 3) [RP] along the velocity, [BN] itself when fixed; None in a run without pointed
-    # burns: its kernels are then compiled without the slaved passes (dynamics._slaved)
+    # burns: its kernels are then compiled without the slaved passes (dynamics._forms)
     point_R: np.ndarray | None = None
 
 

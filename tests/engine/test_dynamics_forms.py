@@ -22,7 +22,7 @@ from propdyn.scenarios.load import load_scenario
     ("gps-slosh", Kinds(None, None, True, None), [(False, False, True, False, False)]),
     ("rocket-centrifugal", Kinds(True, True, None, None), [(True, True, False, False, False)]),
     ("blowdown-stationkeeping", Kinds(True, True, None, True),  # its blowdown thrusters
-     [(True, True, False, False, True), (True, True, False, True, True)]),  # pointed burns
+     [(True, True, False, True, True)]),  # pointed burns: the slaved passes' form only
 ])
 def test_a_model_says_which_kinds_it_has_and_which_forms_it_compiles(name, kinds, forms):
     scenario = load_scenario(name).scenario
@@ -45,7 +45,7 @@ def test_form_names():
 
 # A model in a fresh kernel cache: what its run compiled, and what the cache holds
 FRESH_RUN = """
-import json, sys
+import itertools, json, sys
 from propdyn import _jit_cache
 from propdyn.engine.compile import compile_model
 from propdyn.engine.simulate import simulate
@@ -53,6 +53,7 @@ from propdyn.scenarios.schema import Scenario
 from propdyn.engine.effectors import (
     flow_lines, hub, pendulums, pressurisation, tanks, thrusters,
 )
+from propdyn.engine import dynamics
 from propdyn.engine.stepping import rk4, segment, switches
 from propdyn.scenarios.load import load_scenario
 
@@ -65,17 +66,29 @@ result = simulate(model)
 functions = lambda names: [eval(name) for name in names]
 forms = [k.name for k in _jit_cache.form_kernels(model.dynamics_forms)]
 status = _jit_cache.cache_status(model.dynamics_forms)
+# every form of `dynamics` the run compiled (of all 32 there can be), from the cache's index
+every_form = {k.name for k in _jit_cache.form_kernels(itertools.product((False, True), repeat=5))}
+compiled_forms = sorted({path.name.split(".")[1].split("-")[0] for path in
+                         _jit_cache.numba_cache_dir().rglob("dynamics.*.nbi")} & every_form)
 print(json.dumps({
     "status": result.status,
     "compiled_absent": [f.py_func.__name__ for f in functions(absent) if f.signatures],
     "compiled_present": all(f.signatures for f in functions(present)),
     "forms": forms,
     "forms_cached": [k.name for k in status.cached if k.name in forms],
+    "compiled_forms": compiled_forms,
 }))
 """
 # the code of the pressure-fed nozzles: thrust and Isp at the feed, the tank-mass ODE
 PRESSURE_FED_CODE = ["thrusters.pressure_fed_flows", "pressurisation.full_throttle",
                      "pressurisation.next_tank_event", "pressurisation.mass_rates"]
+
+
+def pointed_burn(duration: float) -> dict:
+    """multi_tank_spacecraft with its burn pointed along a fixed inertial direction."""
+    doc = multi_tank_spacecraft(duration)
+    doc["burn"] = [{**doc["burn"][0], "direction_N": [0.0, 0.0, 1.0]}]
+    return doc
 
 
 @pytest.mark.slow
@@ -94,7 +107,11 @@ PRESSURE_FED_CODE = ["thrusters.pressure_fed_flows", "pressurisation.full_thrott
      ["rk4.rk4_segment", "segment.hermite", "segment.rhs",
       *(name for name in PRESSURE_FED_CODE if name != "pressurisation.full_throttle")],
      ["thrusters.outputs", "pressurisation.affine_tank_event"], "dynamics_tanks_thrusters"),
-], ids=["rigid", "constant-thrust", "closed-loop"])
+    (pointed_burn(2.0),  # a burn slaved to a fixed direction: one form, the slaved passes'
+     ["switches.switch_frames", *PRESSURE_FED_CODE],
+     ["dynamics.slaved_dynamics", "dynamics.slaved_state", "thrusters.outputs"],
+     "slaved_tanks_thrusters"),
+], ids=["rigid", "constant-thrust", "closed-loop", "pointed-burn"])
 def test_a_run_compiles_no_code_of_absent_kinds_and_caches_its_form(tmp_path, doc, absent,
                                                                     present, form):
     assert isinstance(doc, str) or not doc.get("pendulum")
@@ -107,4 +124,4 @@ def test_a_run_compiles_no_code_of_absent_kinds_and_caches_its_form(tmp_path, do
     assert found["status"] == "complete"
     assert found["compiled_present"]  # (the positive control: the cache was cold)
     assert found["compiled_absent"] == []
-    assert found["forms"] == found["forms_cached"] == [form]
+    assert found["forms"] == found["forms_cached"] == found["compiled_forms"] == [form]
