@@ -145,7 +145,8 @@ def simulate(model: CompiledModel, sink: Sink | None = None,
     sink = MemorySink() if memory else sink
     run = _Run(model)
     run.progress = progress
-    writer = HeldOutputWriter(SeriesWriter(model, sink, CHUNK), run.fsw, model.kernel, run.n_out)
+    writer = HeldOutputWriter(SeriesWriter(model, sink, CHUNK), run.fsw,
+                              lambda t, x, seg: _sample_row(run, seg, t, x))
     sink.begin(series_layout(model))
     wall0 = wallclock.perf_counter()
     try:
@@ -233,24 +234,33 @@ def _integrate(run: _Run, writer: "SeriesWriter", progress) -> None:
 
 
 def _first_sample(run: _Run, seg: Segment, x: np.ndarray, writer) -> None:
-    """The sample at t = 0, taken by the compiled stepper the run uses, called on the empty
-    stretch [0, 0] (it takes a sample due at its start): no kernel of its own to compile,
-    about 2 s of a cold first run (issue 12). scipy's RK45 takes it through `outputs`."""
+    """The sample at t = 0, taken by the compiled stepper the run uses (`_sample_row`)."""
+    writer.sample(0.0, _sample_row(run, seg, 0.0, x))
+
+
+def _sample_row(run: _Run, seg: Segment, t: float, x: np.ndarray) -> np.ndarray:
+    """The output row of the sample due at t (a time of run.samples) from the state x there,
+    taken by the compiled stepper the run uses, called on the empty stretch [t, t] (it takes
+    a sample due at its start): no kernel of its own to compile, about 2 s of a cold first
+    run (issue 12). scipy's RK45 takes it through `outputs`."""
     k, s = run.model.kernel, run.model.settings
     if s.method not in ("dop853", "rk4"):
-        writer.sample(0.0, outputs(0.0, x, k, seg, run.n_out))
-        return
+        return outputs(t, x, k, seg, run.n_out)
+    i = int(np.searchsorted(run.samples, t))
+    if i == len(run.samples) or run.samples[i] != t:
+        raise ValueError(f"no sample is due at t = {t!r}")
     counters = np.zeros(N_COUNTERS, dtype=np.int64)  # (its RHS evaluation is not the run's)
     # the argument types of _advance_compiled's calls: the same specialisation
     if s.method == "dop853":
-        n = dop853_segment(0.0, x, np.empty(0), 0.0, 0.0, k, seg, s.rtol, s.atol, s.max_step,
-                           run.samples, 0, run.buffer, 0, run.buffer_times,
+        n = dop853_segment(t, x, np.empty(0), 0.0, t, k, seg, s.rtol, s.atol, s.max_step,
+                           run.samples, i, run.buffer, 0, run.buffer_times,
                            PENDULUM_SWITCH_LIMIT, counters, WORK_PER_CALL)[-1]
     else:
-        n = rk4_segment(0.0, x, 0.0, s.step, k, seg, run.samples, 0, run.buffer, 0,
+        n = rk4_segment(t, x, t, s.step, k, seg, run.samples, i, run.buffer, 0,
                         run.buffer_times, PENDULUM_SWITCH_LIMIT, counters, WORK_PER_CALL,
                         np.zeros(3))[-1]
-    writer.block(run.buffer_times[:n], run.buffer[:n])
+    assert n == 1 and run.buffer_times[0] == t
+    return run.buffer[0].copy()
 
 
 def _surface_impact(run: _Run, t: float, row: Callable[[], np.ndarray], writer) -> None:

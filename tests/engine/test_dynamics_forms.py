@@ -108,7 +108,8 @@ def pointed_burn(duration: float) -> dict:
       *(name for name in PRESSURE_FED_CODE if name != "pressurisation.full_throttle")],
      ["thrusters.outputs", "pressurisation.affine_tank_event"], "dynamics_tanks_thrusters"),
     (pointed_burn(2.0),  # a burn slaved to a fixed direction: one form, the slaved passes'
-     ["switches.switch_frames", *PRESSURE_FED_CODE],
+     # (its sample at the burn's start, after the jump to the burn's frame: by the stepper)
+     ["switches.switch_frames", "segment.outputs", *PRESSURE_FED_CODE],
      ["dynamics.slaved_dynamics", "dynamics.slaved_state", "thrusters.outputs"],
      "slaved_tanks_thrusters"),
 ], ids=["rigid", "constant-thrust", "closed-loop", "pointed-burn"])

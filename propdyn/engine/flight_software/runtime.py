@@ -12,7 +12,6 @@ import numpy as np
 from propdyn.engine.flight_software.spec import FlightSoftwareSpec
 from propdyn.engine.gnc.mrp import mrp_to_dcm
 from propdyn.engine.model import POINT_FIXED, POINT_FREE, POINT_VELOCITY
-from propdyn.engine.stepping.segment import outputs
 
 DETUMBLE_RATE = math.radians(0.1)  # [rad/s] |omega_BN| of a de-tumbled spacecraft
 
@@ -92,8 +91,9 @@ class HeldOutputWriter:
     the jump to the burn's frame). The closed loop's rows carry their held flight-software
     values already (compiled_closed_loop)."""
 
-    def __init__(self, writer, fsw: FlightSoftware, kernel, n_out: int):
-        self.writer, self.fsw, self.kernel, self.n_out = writer, fsw, kernel, n_out
+    def __init__(self, writer, fsw: FlightSoftware, sample_row):
+        # sample_row(t, x, seg): the output row of the sample due at t (simulate._sample_row)
+        self.writer, self.fsw, self.sample_row = writer, fsw, sample_row
         self.pending: float | None = None
 
     def block(self, times: np.ndarray, rows: np.ndarray, hold: bool = True) -> None:
@@ -110,7 +110,7 @@ class HeldOutputWriter:
         """The sample held back at t, from the state and the segment starting at t."""
         if self.pending is not None and self.pending == t:
             self.pending = None
-            row = outputs(t, x, self.kernel, seg, self.n_out)
+            row = self.sample_row(t, x, seg)
             self.block(np.array([t]), row[None, :], hold=False)
 
     def __getattr__(self, name):

@@ -5,6 +5,7 @@ sums, so the step sequences may part after a few steps)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from builders import build, multi_tank_spacecraft
 from propdyn.engine.simulate import _Run, compile_model
@@ -139,3 +140,31 @@ def test_a_sample_due_at_the_start_is_taken_first_by_both_steppers():
         np.testing.assert_array_equal(times, samples, err_msg=method)
         np.testing.assert_array_equal(buffer[0], expected, err_msg=method)
         assert not np.array_equal(buffer[1], expected)
+
+
+@pytest.mark.parametrize("integrator", [{"integrator": "dop853"},
+                                        {"integrator": "rk4", "step": 0.05}])
+def test_a_sample_at_a_pointed_burns_start_is_the_steppers_row_after_the_jump(integrator):
+    """A sample falling on the start of a slaved pointing is held back until that segment is
+    known and then taken by the run's stepper on [t, t] (simulate._sample_row; no outputs
+    kernel to compile): exactly outputs' row of the segment starting there, whose attitude is
+    the burn's frame, not the state's."""
+    from propdyn.engine import simulate
+    from propdyn.engine.effectors.hub import O, X
+    from propdyn.engine.model import POINT_FIXED
+    from propdyn.engine.stepping.segment import outputs
+
+    doc = multi_tank_spacecraft(30.0, **integrator)
+    doc["burn"] = [{**doc["burn"][0], "direction_N": [0.0, 0.0, 1.0]}]  # starts at 1.0 s
+    model = compile_model(build(doc))
+    run = _Run(model)
+    seg = run.segment(1.0, 2.0)
+    assert seg.point_mode == POINT_FIXED
+    x = model.x0.copy()
+    expected = outputs(1.0, x, model.kernel, seg, run.n_out)
+    row = simulate._sample_row(run, seg, 1.0, x)
+    np.testing.assert_array_equal(row, expected)
+    sigma_BN = row[O.sigma_BN:O.sigma_BN + 3]  # B's third axis along direction_N (0, 0, 1)
+    assert not np.allclose(sigma_BN, x[X.sigma_BN:X.sigma_BN + 3])
+    with pytest.raises(ValueError, match="no sample is due"):
+        simulate._sample_row(run, seg, 1.1, x)  # output_interval 0.5
