@@ -43,9 +43,10 @@ def test_form_names():
     assert kernel.label == "engine/dynamics.dynamics_pendulums"
 
 
-# A model in a fresh kernel cache: what its run compiled, and what the cache holds
+# A model in a fresh kernel cache: what its run compiled, what the cache holds, and what warnings
+# its compilation raised
 FRESH_RUN = """
-import itertools, json, sys
+import itertools, json, sys, warnings
 from propdyn import _jit_cache
 from propdyn.engine.compile import compile_model
 from propdyn.engine.simulate import simulate
@@ -61,8 +62,10 @@ doc, absent, present = json.loads(sys.argv[1])
 # a document, or a built-in's name
 scenario = (load_scenario(doc).scenario if isinstance(doc, str) else
             Scenario.model_validate(doc))
-model = compile_model(scenario)
-result = simulate(model)
+with warnings.catch_warnings(record=True) as caught:  # while its kernels compile
+    warnings.simplefilter("always")
+    model = compile_model(scenario)
+    result = simulate(model)
 functions = lambda names: [eval(name) for name in names]
 forms = [k.name for k in _jit_cache.form_kernels(model.dynamics_forms)]
 status = _jit_cache.cache_status(model.dynamics_forms)
@@ -77,6 +80,7 @@ print(json.dumps({
     "forms": forms,
     "forms_cached": [k.name for k in status.cached if k.name in forms],
     "compiled_forms": compiled_forms,
+    "warnings": [f"{w.filename}:{w.lineno}: {w.message}" for w in caught],
 }))
 """
 # the code of the pressure-fed nozzles: thrust and Isp at the feed, the tank-mass ODE
@@ -125,4 +129,5 @@ def test_a_run_compiles_no_code_of_absent_kinds_and_caches_its_form(tmp_path, do
     assert found["status"] == "complete"
     assert found["compiled_present"]  # (the positive control: the cache was cold)
     assert found["compiled_absent"] == []
+    assert found["warnings"] == []  # numba's compile-time hints reach the user's console
     assert found["forms"] == found["forms_cached"] == found["compiled_forms"] == [form]

@@ -103,7 +103,11 @@ def _least_norm_solve(M, rhs):
     for v in s:
         if v > RANK_TOL:
             rank += 1
-    x = Vt[:rank].T @ ((U[:, :rank].T @ rhs) / s[:rank])
+    # x = Vt[:rank].T ((U[:, :rank].T rhs) / s[:rank]), with whole (Fortran-ordered) U.T and
+    # Vt.T: numba warns of a strided operand of `@` on the console at compile time
+    c = np.zeros(Vt.shape[0])
+    c[:rank] = (U.T @ rhs)[:rank] / s[:rank]
+    x = Vt.T @ c  # (the null space's rows meet zeros)
     return x, np.ascontiguousarray(Vt[rank:].T)
 
 
