@@ -36,8 +36,8 @@ PACKAGE_DIR = Path(__file__).parent
 ENGINE_DIR = PACKAGE_DIR / "engine"
 # [s] compiling on an empty cache, the notice's figure until one has been timed on the machine
 # itself (the project's 2-core machine, 2026-12-25, bench/bench_startup.py --cold): the first
-# run of an open-loop built-in 19-28 s, with a compiled closed loop or pointed burns 64-87 s
-# (evening); `propdyn warmup` (every built-in's kernels) 182 s (morning).
+# run of an open-loop built-in 19-35 s (44 s with pointed burns), with a compiled closed loop
+# 83-111 s, by the hour of this shared VM; `propdyn warmup` (every built-in's kernels) 182 s.
 DEFAULT_COMPILE_SECONDS = {"run": 40.0, "warmup": 182.0}
 COMPILE_TIMES_FILE = "compile-seconds.json"
 # the share of a whole cold compile that a model with a new combination of effector kinds
