@@ -36,9 +36,13 @@ PACKAGE_DIR = Path(__file__).parent
 ENGINE_DIR = PACKAGE_DIR / "engine"
 # [s] compiling on an empty cache, the notice's figure until one has been timed on the machine
 # itself (the project's 2-core machine, 2026-12-25, bench/bench_startup.py --cold): the first
-# run of an open-loop built-in 19-35 s (44 s with pointed burns), with a compiled closed loop
-# 83-111 s, by the hour of this shared VM; `propdyn warmup` (every built-in's kernels) 182 s.
-DEFAULT_COMPILE_SECONDS = {"run": 40.0, "warmup": 182.0}
+# run of an open-loop built-in 19-35 s ("run"), with pointed burns 44 s ("run:pointed"), with
+# a compiled closed loop 83-111 s ("run:closed_loop"), by the hour of this shared VM;
+# `propdyn warmup` (every built-in's kernels) 182 s.
+DEFAULT_COMPILE_SECONDS = {"run": 30.0, "run:pointed": 45.0, "run:closed_loop": 90.0,
+                           "warmup": 182.0}
+RUN_KINDS = ("run", "run:pointed", "run:closed_loop")  # compile_kind's, one figure each
+_expected_run = "run"  # the kind of the run this process last loaded (expect_run)
 COMPILE_TIMES_FILE = "compile-seconds.json"
 # the share of a whole cold compile that a model with a new combination of effector kinds
 # compiles when every kernel is cached otherwise: nearly all, every kernel taking the model is
@@ -55,6 +59,27 @@ FORMS_SOURCE = ENGINE_DIR / "dynamics.py"
 _FORMS_DEF = re.compile(r"^def dynamics\(", re.MULTILINE)
 _CALL = re.compile(r"(\w+)\(")
 _DEFINED = re.compile(r"^\s*def (\w+)\(", re.MULTILINE)
+
+
+def compile_kind(scenario) -> str:
+    """What a run of the scenario compiles (RUN_KINDS): a closed loop ([control]), the slaved
+    passes of pointed burns, or neither."""
+    if scenario.control is not None:
+        return "run:closed_loop"
+    return "run:pointed" if any(burn.pointed for burn in scenario.burn) else "run"
+
+
+def expect_run(scenario) -> None:
+    """Note the kind of run the scenario just loaded is (scenarios.load: before anything of
+    it compiles, its torque-authority check included): the compile notice's estimate and
+    the time it records are that kind's."""
+    global _expected_run
+    _expected_run = compile_kind(scenario)
+
+
+def expected_run() -> str:
+    """The kind of the run last loaded in this process ("run" before any)."""
+    return _expected_run
 
 
 def _sources_digest(package_dir: Path) -> str:
@@ -258,7 +283,7 @@ def _recorded() -> dict:
 
 
 def record_compile_seconds(seconds: float, status: CacheStatus, what: str = "run") -> None:
-    """Remember how long a `what` ("run" or "warmup") compiled on this machine, from the
+    """Remember how long a `what` (RUN_KINDS or "warmup") compiled on this machine, from the
     cache state `status` it started with (scaled to an empty cache; for the notice)."""
     path = _times_path()
     recorded = _recorded()
@@ -273,13 +298,26 @@ def record_compile_seconds(seconds: float, status: CacheStatus, what: str = "run
 
 
 def estimated_compile_seconds(status: CacheStatus, what: str = "run") -> float:
-    """About how long a `what` compiles from the cache state `status`: the last one timed on
-    this machine (else the benchmark's figure), scaled to the share of kernels that
-    compile."""
-    try:
-        seconds = float(_recorded()[what]["seconds"])
-    except (KeyError, TypeError, ValueError):
-        seconds = 0.0
+    """About how long a `what` (a run of one of RUN_KINDS, or "warmup") compiles from the
+    cache state `status`: the last one timed on this machine; else, for a kind of run not
+    timed here, another kind's time here scaled by their benchmark figures (this machine's
+    speed); else the benchmark's figure. Scaled to the share of kernels that compile."""
+    recorded = _recorded()
+    seconds = _recorded_seconds(recorded, what)
+    if not seconds > 0 and what in RUN_KINDS:
+        for other in RUN_KINDS:
+            timed = _recorded_seconds(recorded, other)
+            if timed > 0:
+                seconds = timed * DEFAULT_COMPILE_SECONDS[what] / DEFAULT_COMPILE_SECONDS[other]
+                break
     if not seconds > 0:  # (nothing recorded, or nonsense)
         seconds = DEFAULT_COMPILE_SECONDS[what]
     return seconds * _cold_share(status)
+
+
+def _recorded_seconds(recorded: dict, what: str) -> float:
+    try:
+        seconds = float(recorded[what]["seconds"])
+    except (KeyError, TypeError, ValueError):
+        return 0.0
+    return seconds if seconds > 0 else 0.0  # (nonsense: nothing)

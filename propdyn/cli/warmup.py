@@ -58,6 +58,12 @@ class CompileNotice:
         self._listener = None
         self._lock = threading.Lock()
 
+    @property
+    def kind(self) -> str:
+        """What compiles: "warmup", or the kind of the run the command loaded
+        (_jit_cache.expected_run)."""
+        return _jit_cache.expected_run() if self.what == "run" else self.what
+
     def __enter__(self) -> CompileNotice:
         self.status = _jit_cache.cache_status()
         if not (self.status.is_cold or self.listen):
@@ -76,7 +82,7 @@ class CompileNotice:
             self._listener = None
         self._stop_spinner()
         if self.record and exc_type is None and self.seconds > 0 and self.status is not None:
-            _jit_cache.record_compile_seconds(self.seconds, self.status, self.what)
+            _jit_cache.record_compile_seconds(self.seconds, self.status, self.kind)
 
     # -- called by the listener (the compiling thread)
     def started(self) -> None:
@@ -105,7 +111,7 @@ class CompileNotice:
         console = self.console if self.console is not None else _console()
         if not console.is_terminal:
             return
-        seconds = _jit_cache.estimated_compile_seconds(self.status, self.what)
+        seconds = _jit_cache.estimated_compile_seconds(self.status, self.kind)
         console.print(NOTICE.format(seconds=_round(seconds)), highlight=False)
         self._spinner = console.status("compiling", spinner="dots")
         self._spinner.start()
@@ -177,9 +183,7 @@ def warmup_forms() -> list[tuple[bool, bool, bool, bool, bool]]:
 
 
 def _has_pointed_burns(scenario) -> bool:
-    from propdyn.engine.flight_software.spec import is_pointed
-
-    return any(is_pointed(burn) for burn in scenario.burn)
+    return any(burn.pointed for burn in scenario.burn)
 
 
 def warm_kernels() -> int:

@@ -15,9 +15,7 @@ from propdyn.engine.effectors.hub import O as HUB_OUT
 from propdyn.engine.formulas import G0, TANK_GEOMETRY, TANK_MODELS
 from propdyn.engine import pressure_formulas as pf
 from propdyn.engine.effectors.pressurisation import pressure_params
-from propdyn.engine.flight_software.spec import (
-    FlightSoftwareSpec, compile_flight_software, is_pointed,
-)
+from propdyn.engine.flight_software.spec import FlightSoftwareSpec, compile_flight_software
 from propdyn.engine.model import (
     GRAVITY_J2, GRAVITY_NONE, GRAVITY_POINT, MASS_MODELS, GravityParams, HubParams, KernelModel,
     PendulumParams, Segment, StateLayout, TankParams, ThrusterParams, kinds_present,
@@ -68,7 +66,7 @@ def dynamics_forms(scenario) -> list[tuple[bool, bool, bool, bool, bool]]:
     leaks = _leak_nozzles(scenario)
     kinds = (bool(scenario.tank), bool(scenario.thruster) or bool(leaks),
              bool(scenario.pendulum), _pressure_fed(_perf_codes(scenario.thruster, leaks)))
-    slaved = scenario.control is None and any(is_pointed(burn) for burn in scenario.burn)
+    slaved = scenario.control is None and any(burn.pointed for burn in scenario.burn)
     return _forms(kinds, slaved)
 
 

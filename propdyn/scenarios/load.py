@@ -23,6 +23,7 @@ from typing import Any, Iterable
 
 from pydantic import BaseModel, ValidationError
 
+from propdyn import _jit_cache
 from propdyn.scenarios.errors import Problem, ScenarioError
 from propdyn.scenarios.field_paths import (  # noqa: F401  (re-exported: the loader's API)
     ByName,
@@ -99,6 +100,7 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> LoadedSc
     data, set_paths = apply_overrides(data, overrides, label)
     text = dump_toml(data) if overrides else original
     scenario = scenario_from_data(data, label, set_paths)
+    _jit_cache.expect_run(scenario)  # (the compile notice's estimate)
     check_torque_authority(scenario, label)
     digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
     return LoadedScenario(scenario=scenario, toml_text=text, source=label, sha256=digest)

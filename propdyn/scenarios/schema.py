@@ -696,6 +696,12 @@ class Burn(StrictModel):
     def end(self) -> float:
         return self.start + self.duration
 
+    @property
+    def pointed(self) -> bool:
+        """A prescribed attitude or direction (its pointing is slaved without [control],
+        commanded to the controller with it)."""
+        return self.attitude is not None or self.direction_N is not None
+
     @model_validator(mode="after")
     def _one_pointing(self) -> Burn:
         if self.attitude is not None and self.direction_N is not None:

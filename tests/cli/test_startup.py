@@ -178,6 +178,48 @@ def test_estimate_scales_the_time_recorded_here(tmp_path, monkeypatch):
         30.0 / share * _jit_cache.NEW_FORMS_SHARE)
 
 
+def test_each_kind_of_run_has_its_estimate_scaled_by_this_machines_speed(tmp_path,
+                                                                         monkeypatch):
+    """A closed loop compiles about three times what an open-loop run does: the notice's
+    figure is per kind of run (engine.compile.compile_kind); a kind not yet timed here takes
+    another kind's time here, scaled by the benchmark's figures of both."""
+    monkeypatch.setenv("PROPDYN_CACHE_DIR", str(tmp_path))
+    cold = _jit_cache.CacheStatus(None, [], _jit_cache.engine_kernels())
+    defaults = _jit_cache.DEFAULT_COMPILE_SECONDS
+    assert defaults["run"] < defaults["run:pointed"] < defaults["run:closed_loop"]
+    for what in _jit_cache.RUN_KINDS:
+        assert _jit_cache.estimated_compile_seconds(cold, what) == pytest.approx(defaults[what])
+    _jit_cache.record_compile_seconds(20.0, cold, "run")  # a machine faster than the bench's
+    assert _jit_cache.estimated_compile_seconds(cold, "run") == pytest.approx(20.0)
+    assert _jit_cache.estimated_compile_seconds(cold, "run:closed_loop") == pytest.approx(
+        20.0 * defaults["run:closed_loop"] / defaults["run"])
+    _jit_cache.record_compile_seconds(100.0, cold, "run:closed_loop")
+    assert _jit_cache.estimated_compile_seconds(cold, "run:closed_loop") == pytest.approx(100.0)
+    assert _jit_cache.estimated_compile_seconds(cold, "run") == pytest.approx(20.0)
+    assert _jit_cache.estimated_compile_seconds(cold, "warmup") == pytest.approx(
+        defaults["warmup"])  # not a run: its own figure only
+
+
+def test_the_notice_knows_the_kind_of_run_the_command_loaded():
+    """Loading a scenario notes its kind (before anything of it compiles: a [control]
+    scenario's torque-authority check compiles already); the notice's estimate is that
+    kind's, and `propdyn warmup`'s its own."""
+    from propdyn.cli.warmup import CompileNotice
+    from propdyn.scenarios.load import load_scenario
+
+    kinds = {}
+    for name in ("rocket-centrifugal", "gps-slosh", "blowdown-stationkeeping", "detumble",
+                 "leo-to-geo"):
+        scenario = load_scenario(name).scenario
+        kinds[name] = _jit_cache.expected_run()
+        assert _jit_cache.compile_kind(scenario) == kinds[name]
+        assert CompileNotice().kind == kinds[name]
+    assert kinds == {"rocket-centrifugal": "run", "gps-slosh": "run",
+                     "blowdown-stationkeeping": "run:pointed", "detumble": "run:closed_loop",
+                     "leo-to-geo": "run:closed_loop"}
+    assert CompileNotice(what="warmup").kind == "warmup"
+
+
 # ----------------------------------------------------------------------------- the notice
 
 

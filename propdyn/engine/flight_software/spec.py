@@ -134,12 +134,6 @@ def thrust_alignment(g_B: np.ndarray) -> np.ndarray:
     return rotation_dcm(axis, math.atan2(s, g[0])).T  # the active rotation
 
 
-def is_pointed(burn) -> bool:
-    """A burn with a prescribed attitude or direction (its pointing is slaved without
-    [control], commanded to the controller with it)."""
-    return burn.attitude is not None or burn.direction_N is not None
-
-
 def compile_flight_software(scenario, kernel, thruster_names, ramp_times, r_CB_B0,
                             source: str) -> FlightSoftwareSpec | None:
     """The spec, or None when the scenario has neither [control] nor a pointed burn.
@@ -147,7 +141,7 @@ def compile_flight_software(scenario, kernel, thruster_names, ramp_times, r_CB_B
     names = list(thruster_names)
     pointings = tuple(_pointing(i, b, names.index(b.thruster), kernel, ramp_times)
                       for i, b in enumerate(scenario.burn)
-                      if is_pointed(b))
+                      if b.pointed)
     control = scenario.control
     if control is None and not pointings:
         return None
