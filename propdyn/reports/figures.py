@@ -275,15 +275,29 @@ class Page:
         axes._propdyn_burns = bool(shaded)  # legend() adds a "burn" entry
 
     def label_events(self, axes) -> None:
-        """The events' names, written once, along their lines in the top panel."""
+        """The events' names, written once, along their lines in the top panel (wrapped
+        into lines side by side where one line would run past the panel's foot, under the
+        next panel)."""
         for k, run in enumerate(self.runs):
             for when, what in run.events:
-                axes.annotate(what, xy=(when / self.scale, 1.0), xycoords=("data", "axes fraction"),
+                axes.annotate(_fit_height(what, axes, EVENT_FONTSIZE),
+                              xy=(when / self.scale, 1.0), xycoords=("data", "axes fraction"),
                               xytext=(2, -3), textcoords="offset points", rotation=90,
-                              va="top", ha="left", fontsize=7,
+                              va="top", ha="left", fontsize=EVENT_FONTSIZE,
                               color=f"C{k}" if self.overlay else EVENT_COLOUR,
                               bbox={"facecolor": "white", "alpha": 0.9, "linewidth": 0,
                                     "pad": 0.5})
+
+
+EVENT_FONTSIZE = 7
+CHAR_WIDTH_EM = 0.62  # a wide average character of the sans-serif face, in em
+
+
+def _fit_height(text: str, axes, fontsize: float) -> str:
+    """`text` wrapped so that each line, written upwards, fits the axes' height."""
+    height_pt = axes.get_position().height * axes.figure.get_figheight() * 72.0
+    width = max(12, int((height_pt - 8.0) / (CHAR_WIDTH_EM * fontsize)))
+    return "\n".join(textwrap.wrap(text, width)) or text
 
 
 def legend(axes) -> None:

@@ -131,3 +131,24 @@ def test_active_window_zooms_only_on_a_short_active_span():
     below = torque.copy()
     below[t > 15000, 1] = 1e-4 * np.abs(torque).max()  # under ACTIVE_FRACTION: not acting
     assert figures.active_window([_Series(t, below)], "control/torque_B") == (start, end)
+
+
+def test_an_event_name_stays_inside_the_top_panel_of_a_stack():
+    """A long event name along its line in the top panel of a three-panel stack: wrapped into
+    lines side by side, it ends above the panel's foot (written in one line it ran under the
+    next panel, which hid it: detumble's mass page)."""
+    time = np.linspace(0.0, 300.0, 301)
+    name = "controller saturated (thrust), 4 ticks, until t=1 s, and a longer tail"
+    run = run_of({"hub/mass": 830.0 - 0.1 * time / 300.0}, time,
+                 events=[f"t=0.5 s: {name}"])
+    page = figures.Page([run], "a stack")
+    panels = page.subplots(3, 1, sharex=True)
+    for axes in panels:
+        axes.plot(page.t(run), run.result["hub/mass"])
+    page.finish_stack(panels)
+    renderer = page.figure.canvas.get_renderer()
+    [label] = panels[0].texts
+    assert label.get_text().replace("\n", " ") == name  # every word kept
+    assert "\n" in label.get_text()
+    box, top = label.get_window_extent(renderer), panels[0].get_window_extent(renderer)
+    assert top.y0 < box.y0 and box.y1 <= top.y1 + 1.0
