@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import pickle
 import re
@@ -320,4 +321,4 @@ def _recorded_seconds(recorded: dict, what: str) -> float:
         seconds = float(recorded[what]["seconds"])
     except (KeyError, TypeError, ValueError):
         return 0.0
-    return seconds if seconds > 0 else 0.0  # (nonsense: nothing)
+    return seconds if 0 < seconds < math.inf else 0.0  # (nonsense, or infinite: nothing)

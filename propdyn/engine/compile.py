@@ -11,6 +11,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from propdyn import _jit_cache
 from propdyn.engine.effectors.hub import O as HUB_OUT
 from propdyn.engine.formulas import G0, TANK_GEOMETRY, TANK_MODELS
 from propdyn.engine import pressure_formulas as pf
@@ -66,7 +67,7 @@ def dynamics_forms(scenario) -> list[tuple[bool, bool, bool, bool, bool]]:
     leaks = _leak_nozzles(scenario)
     kinds = (bool(scenario.tank), bool(scenario.thruster) or bool(leaks),
              bool(scenario.pendulum), _pressure_fed(_perf_codes(scenario.thruster, leaks)))
-    slaved = scenario.control is None and any(burn.pointed for burn in scenario.burn)
+    slaved = _jit_cache.compile_kind(scenario) == "run:pointed"  # (one rule: no [control])
     return _forms(kinds, slaved)
 
 

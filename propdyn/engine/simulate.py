@@ -259,7 +259,8 @@ def _sample_row(run: _Run, seg: Segment, t: float, x: np.ndarray) -> np.ndarray:
         n = rk4_segment(t, x, t, s.step, k, seg, run.samples, i, run.buffer, 0,
                         run.buffer_times, PENDULUM_SWITCH_LIMIT, counters, WORK_PER_CALL,
                         np.zeros(3))[-1]
-    assert n == 1 and run.buffer_times[0] == t
+    if n != 1 or run.buffer_times[0] != t:  # (not an assert: -O would drop it, silently)
+        raise RuntimeError(f"the stepper took {n} samples on [{t!r}, {t!r}], not the one due")
     return run.buffer[0].copy()
 
 

@@ -198,6 +198,12 @@ def test_each_kind_of_run_has_its_estimate_scaled_by_this_machines_speed(tmp_pat
     assert _jit_cache.estimated_compile_seconds(cold, "run") == pytest.approx(20.0)
     assert _jit_cache.estimated_compile_seconds(cold, "warmup") == pytest.approx(
         defaults["warmup"])  # not a run: its own figure only
+    # a file edited by hand or truncated: infinite or NaN figures are no figures (the notice
+    # would fail rounding an infinite estimate)
+    _jit_cache._times_path().write_text(
+        '{"run": {"seconds": Infinity}, "run:closed_loop": {"seconds": NaN}}', encoding="utf-8")
+    for what in _jit_cache.RUN_KINDS:
+        assert _jit_cache.estimated_compile_seconds(cold, what) == pytest.approx(defaults[what])
 
 
 def test_the_notice_knows_the_kind_of_run_the_command_loaded():
