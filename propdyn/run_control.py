@@ -13,6 +13,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from contextlib import contextmanager
 from typing import Callable, Iterator
 
@@ -51,6 +52,45 @@ def reset() -> None:
     _request = None
 
 
+# -- a stop's end --------------------------------------------------------------------------------
+_stop_cleanups: list[Callable[[], None]] = []
+
+
+def on_stop(cleanup: Callable[[], None]) -> Callable[[], None]:
+    """Run `cleanup` (put a terminal's spinner away: its line cleared, the cursor shown again)
+    when a stop ends the command, before its last words (`run_stop_cleanups`, `hard_exit`);
+    returns what unregisters it."""
+    _stop_cleanups.append(cleanup)
+
+    def unregister() -> None:
+        if cleanup in _stop_cleanups:
+            _stop_cleanups.remove(cleanup)
+    return unregister
+
+
+def run_stop_cleanups() -> None:
+    """The registered cleanups, newest first, each once; from any thread."""
+    while _stop_cleanups:
+        cleanup = _stop_cleanups.pop()
+        try:
+            cleanup()
+        except Exception:  # noqa: BLE001 - ending the command matters more than a cosmetic
+            pass
+
+
+def hard_exit(code: int) -> None:
+    """Exit at once (os._exit: no interpreter teardown, which with numba and LLVM loaded takes
+    most of a second, and a batch system's grace period after SIGTERM is short), the stop's
+    cleanups run and the messages flushed first. Callable from any thread."""
+    run_stop_cleanups()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001 - a closed or broken stream: nothing more to say
+            pass
+    os._exit(code)
+
+
 # -- signals -------------------------------------------------------------------------------------
 SIGNAL_NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
 HARD_EXIT_AFTER = 3  # signals: a run that ignores this many requests is left without a result
@@ -81,7 +121,7 @@ def _on_signal(signum: int, frame: object) -> None:
     if _signals_seen >= HARD_EXIT_AFTER:
         os.write(2, f"propdyn: {name} {_signals_seen} times and the run has not stopped; "
                     "exiting without a result\n".encode())
-        os._exit(exit_code_of(signum))
+        hard_exit(exit_code_of(signum))
 
 
 _signals_seen = 0
@@ -112,11 +152,83 @@ def reraise_compile_interrupt(exc: Exception) -> None:
         raise _compile_interrupt from exc
 
 
+COMPILE_STOP_GRACE = 0.3  # [s] from a signal during a compile to the watchdog's own stop
+
+
+class _CompileWatchdog:
+    """A signal's stop during a compile while one of LLVM's C calls holds the main thread.
+
+    Python runs a signal handler only between the main thread's bytecodes, and a cold
+    compile's longest calls into LLVM (optimising one kernel, generating its code) last
+    seconds, over ten on a loaded machine. The C handler writes the signal's number to a pipe
+    at once (signal.set_wakeup_fd); this thread reads it, and if COMPILE_STOP_GRACE later a
+    compilation still runs with nothing to lose and the main thread has not ended the phase
+    (CompileInterrupted out of the context), it records the stop and calls `abandon(stop)`,
+    which ends the run (a failed result without samples) and the process (`hard_exit`).
+    Whichever of the two threads claims the end first ends the run; the other waits."""
+
+    def __init__(self, nothing_to_lose: Callable[[], bool],
+                 abandon: Callable[[RunStopped], None]):
+        self._nothing_to_lose = nothing_to_lose
+        self._abandon = abandon
+        self._claim = threading.Lock()
+        self._abandoned = threading.Event()
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._write, False)  # (set_wakeup_fd's requirement)
+        self._previous_fd = signal.set_wakeup_fd(self._write, warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._watch, name="propdyn-compile-watchdog",
+                                        daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """The main thread ends the phase; if the watchdog is ending the run, it waits for the
+        process to exit (only a test's `hard_exit` returns: then it goes on)."""
+        if not self._claim.acquire(blocking=False):
+            while not self._abandoned.wait(0.1):
+                pass
+        signal.set_wakeup_fd(self._previous_fd)
+        os.close(self._write)  # the watchdog reads the end of its pipe
+        self._thread.join(timeout=1.0)
+        os.close(self._read)
+
+    def _watch(self) -> None:
+        while True:
+            try:
+                data = os.read(self._read, 64)
+            except OSError:
+                return
+            if not data:
+                return
+            signums = [signum for signum in data if signum in SIGNAL_NAMES]
+            if signums and self._main_thread_held():
+                request_stop(signal_reason(signums[0]), exit_code_of(signums[0]))
+                try:
+                    self._abandon(stop_requested())
+                finally:
+                    hard_exit(stop_requested().exit_code)
+                    self._abandoned.set()
+                return
+
+    def _main_thread_held(self) -> bool:
+        """After the grace, still compiling with nothing to lose, and the end is ours."""
+        deadline = time.monotonic() + COMPILE_STOP_GRACE
+        while time.monotonic() < deadline:
+            if self._claim.locked():
+                return False
+            time.sleep(0.02)
+        return (_compiling > 0 and self._nothing_to_lose()
+                and self._claim.acquire(blocking=False))
+
+
 @contextmanager
-def interruptible_compiles(nothing_to_lose: Callable[[], bool]) -> Iterator[None]:
+def interruptible_compiles(nothing_to_lose: Callable[[], bool],
+                           abandon: Callable[[RunStopped], None] | None = None
+                           ) -> Iterator[None]:
     """While inside, a SIGINT / SIGTERM (`stop_on_signals`) during a numba compilation raises
     `CompileInterrupted` at once if `nothing_to_lose()` (e.g. no sample taken yet); otherwise,
-    and outside compilations, it only requests the stop. Imports numba."""
+    and outside compilations, it only requests the stop. With `abandon` (main thread only): if
+    one long C call of LLVM's keeps the main thread from the handler, `abandon(stop)` ends the
+    run from a watchdog thread instead (`_CompileWatchdog`). Imports numba."""
     global _raise_while_compiling, _compile_interrupt
     from numba.core import event
 
@@ -147,12 +259,16 @@ def interruptible_compiles(nothing_to_lose: Callable[[], bool]) -> Iterator[None
         previous_hook(unraisable)
 
     sys.unraisablehook = _quiet
+    watchdog = (_CompileWatchdog(nothing_to_lose, abandon) if abandon is not None
+                and threading.current_thread() is threading.main_thread() else None)
     try:
         yield
     except Exception as exc:
         reraise_compile_interrupt(exc)
         raise
     finally:
+        if watchdog is not None:
+            watchdog.close()
         interrupted = _compile_interrupt is not None
         if not interrupted:  # (else kept for the half-built objects, collected any time later)
             sys.unraisablehook = previous_hook
@@ -209,7 +325,7 @@ def exit_on_signals() -> None:
 
 def _exit_now(signum: int, frame: object) -> None:
     os.write(2, f"propdyn: {signal_reason(signum)}; nothing was written\n".encode())
-    os._exit(exit_code_of(signum))
+    hard_exit(exit_code_of(signum))
 
 
 class Interrupted(Exception):

@@ -100,7 +100,7 @@ def report_or_none(folder: Path | str) -> Iterator[None]:
     """Draw a report inside: a SIGINT or SIGTERM meanwhile stops the drawing at once, removes
     the files it had written (a report is whole or absent; other files in the folder stay)
     and exits 130 / 143 without a traceback."""
-    from propdyn.run_control import Interrupted, raise_on_signals
+    from propdyn.run_control import Interrupted, hard_exit, raise_on_signals
 
     folder = Path(folder)
     before = _snapshot(folder)
@@ -116,9 +116,7 @@ def report_or_none(folder: Path | str) -> Iterator[None]:
             folder.rmdir()
         sys.stderr.write(f"{stop} while drawing the report: the {len(removed)} file(s) it "
                          f"had written in {folder} removed\n")
-        sys.stderr.flush()
-        sys.stdout.flush()
-        os._exit(stop.exit_code)  # the result file (if any) is closed already
+        hard_exit(stop.exit_code)  # the result file (if any) is closed already
 
 
 def _snapshot(folder: Path) -> dict[Path, tuple[int, int]]:

@@ -7,9 +7,7 @@ Exit codes: 0 complete, 1 failed run (the result file says `failed` and why), 2 
 
 from __future__ import annotations
 
-import os
 import signal
-import sys
 import time
 from pathlib import Path
 
@@ -46,9 +44,11 @@ from propdyn.run_control import (
     OneShotCheck,
     RunStopped,
     failure_sentence,
+    hard_exit,
     interruptible_compiles,
     raise_on_signals,
     request_stop,
+    run_stop_cleanups,
     stop_on_signals,
     stop_requested,
 )
@@ -111,11 +111,25 @@ def _run(scenario, output, report, overrides, quiet, max_wall, mc_run, strict,
     sink = _usage_guard(HDF5Sink, out, loaded.toml_text, loaded.sha256,
                         {"scenario_source": loaded.source})
     started = time.perf_counter()
+
+    def conclude(stopped: RunStopped | None) -> None:
+        _conclude(sink, out, report, loaded, quiet, debug, started, stopped)
+
     with RunProgress(enabled=not quiet, t_end=loaded.scenario.simulation.duration,
                      max_wall=max_wall) as progress:
         sink.progress = progress.at
         sink.refuse_non_finite = True  # a complete result never holds nan or inf
-        stopped = simulate_into(loaded, sink, progress)
+        stopped = simulate_into(loaded, sink, progress, conclude)
+    conclude(stopped)
+
+
+def _conclude(sink: HDF5Sink, out: Path, report: Path | None, loaded: LoadedScenario,
+              quiet: bool, debug: bool, started: float, stopped: RunStopped | None) -> None:
+    """After the run: its report (unless stopped), the summary, the failure's line and exit
+    code. Also called from the compile watchdog's thread (a stopped run: it ends by
+    exit_now)."""
+    if stopped:  # (a compile's spinner, stopped with it: put away before the summary)
+        run_stop_cleanups()
     if sink.status is None:  # no result could be written at all (said already)
         raise typer.Exit(FAILED_RUN_EXIT)
     report_files = write_run_report(sink.path, report, loaded) if report and not stopped else []
@@ -145,12 +159,9 @@ def print_traceback(path: Path) -> None:
 
 
 def exit_now(code: int) -> None:
-    """Exit at once after a stop request: the result is closed and the messages flushed;
-    tearing the interpreter down (numba, LLVM) would take most of a second more, and a batch
-    system's grace period after SIGTERM is short."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    """Exit at once after a stop request, the result closed already (run_control.hard_exit:
+    no interpreter teardown; a spinner on the terminal put away, the messages flushed)."""
+    hard_exit(code)
 
 
 def output_path(output: str | Path | None, loaded: LoadedScenario) -> Path:
@@ -175,9 +186,12 @@ def ignore_file_size_signal() -> None:
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 
 
-def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStopped | None:
+def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress,
+                  conclude=None) -> RunStopped | None:
     """Compile and run; any failure after validation ends as a `failed` result file. Returns
-    the stop request (signal, budget) that ended the run, if one did."""
+    the stop request (signal, budget) that ended the run, if one did. `conclude(stop)`, if
+    given, ends the command (from another thread) when a signal comes while one long call
+    into LLVM keeps this thread compiling (run_control's compile watchdog)."""
     try:  # importing numba takes a second: a signal meanwhile stops the run at once
         with raise_on_signals():
             from propdyn.engine.simulate import compile_model, simulate  # heavy: only for run
@@ -196,7 +210,8 @@ def simulate_into(loaded: LoadedScenario, sink: HDF5Sink, progress) -> RunStoppe
     if stop_requested() is not None:  # a signal while loading or compiling: no samples
         return _stopped(sink)
     try:  # a signal while the kernels compile (minutes when cold) stops at once
-        with interruptible_compiles(lambda: not sink.has_samples):
+        abandon = None if conclude is None else (lambda stop: conclude(_stopped(sink)))
+        with interruptible_compiles(lambda: not sink.has_samples, abandon):
             simulate(model, sink, progress=progress)
     except CompileInterrupted:
         return _stopped(sink)

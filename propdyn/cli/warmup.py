@@ -15,7 +15,7 @@ import time
 
 import typer
 
-from propdyn import _jit_cache
+from propdyn import _jit_cache, run_control
 
 WARMUP_DURATION = 2.0  # [s] simulated per case (at least)
 BURN_SECONDS = 0.5  # [s] each burn of a case, moved to start at 0.5, 3.5, ... s
@@ -53,6 +53,7 @@ class CompileNotice:
         self._depth = 0
         self._started = 0.0
         self._spinner = None
+        self._unregister = None
         self._spun = False  # the spinner runs for the first burst of compilation only
         self._last_end = 0.0
         self._listener = None
@@ -115,6 +116,8 @@ class CompileNotice:
         console.print(NOTICE.format(seconds=_round(seconds)), highlight=False)
         self._spinner = console.status("compiling", spinner="dots")
         self._spinner.start()
+        # a stop during the compile ends the command at once: put away before its last words
+        self._unregister = run_control.on_stop(self._stop_spinner)
 
     def _stop_if_idle(self) -> None:
         if self._depth == 0 and time.perf_counter() - self._last_end >= 0.9 * SPINNER_GRACE:
@@ -123,8 +126,11 @@ class CompileNotice:
     def _stop_spinner(self) -> None:
         with self._lock:
             spinner, self._spinner = self._spinner, None
+            unregister, self._unregister = self._unregister, None
         if spinner is not None:
             spinner.stop()
+        if unregister is not None:
+            unregister()
 
 
 def _round(seconds: float) -> int:

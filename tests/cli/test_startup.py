@@ -10,6 +10,7 @@ import json
 import os
 import pty
 import select
+import signal
 import subprocess
 import sys
 import time
@@ -229,16 +230,23 @@ def test_the_notice_knows_the_kind_of_run_the_command_loaded():
 # ----------------------------------------------------------------------------- the notice
 
 
-def run_on_pty(argv: list[str], env: dict[str, str], cwd: Path,
-               timeout: float = 900) -> tuple[int, str]:
-    """Run argv with a pseudo-terminal as stdin/stdout/stderr; its exit code and output."""
+def run_on_pty(argv: list[str], env: dict[str, str], cwd: Path, timeout: float = 900,
+               signal_after: tuple[str, float, int] | None = None) -> tuple[int, str]:
+    """Run argv with a pseudo-terminal as stdin/stdout/stderr; its exit code and output.
+    `signal_after` (text, seconds, signum): send signum that long after the text is shown."""
     pid, fd = pty.fork()
     if pid == 0:  # the child: exec at once
         os.chdir(cwd)
         os.execve(argv[0], argv, env)
-    chunks, deadline = [], time.monotonic() + timeout
+    chunks, deadline, signal_at = [], time.monotonic() + timeout, None
     while time.monotonic() < deadline:
-        ready, _, _ = select.select([fd], [], [], 1.0)
+        if signal_after is not None and signal_at is None and \
+                signal_after[0].encode() in b"".join(chunks):
+            signal_at = time.monotonic() + signal_after[1]
+        if signal_at is not None and time.monotonic() >= signal_at:
+            os.kill(pid, signal_after[2])
+            signal_after = signal_at = None
+        ready, _, _ = select.select([fd], [], [], 0.1)
         if not ready:
             continue
         try:
@@ -281,6 +289,23 @@ def test_notice_on_a_terminal_only(tmp_path):
     assert piped.returncode == 0, piped.stderr
     assert "compiling" not in piped.stdout + piped.stderr
     assert "compiled 1" in piped.stdout
+
+
+def test_a_stop_while_compiling_puts_the_spinner_away(tmp_path):
+    """SIGTERM during a cold run's compile, on a terminal: the spinner's line is cleared
+    before the summary (which was written after the spinner's text, on its line) and the
+    cursor, hidden while it turned, is shown again (it stayed hidden in the user's shell)."""
+    from robust_cases import coast, write_scenario
+
+    scenario = write_scenario(tmp_path, coast(duration=1.0, output_interval=0.5))
+    env = isolated_env(tmp_path, NUMBA_CACHE_DIR=str(tmp_path / "empty"))
+    code, out = run_on_pty([console_script(), "run", str(scenario), "-o", "out.h5"], env,
+                           tmp_path, signal_after=("compiling numerical kernels", 2.0,
+                                                   signal.SIGTERM))
+    assert code == 143, out
+    assert out.rfind("\x1b[?25h") > out.rfind("\x1b[?25l") >= 0, repr(out[-300:])
+    summary = out.index("status          failed: terminated by SIGTERM")
+    assert "compiling" not in out[out.rfind("\n", 0, summary):summary], repr(out[-600:])
 
 
 def test_no_notice_and_no_numba_import_when_warm(tmp_path, monkeypatch):

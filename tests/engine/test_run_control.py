@@ -195,3 +195,61 @@ def test_after_an_interrupted_compile_llvmlite_finalizers_stay_quiet(monkeypatch
     with run_control.interruptible_compiles(lambda: True):
         pass
     assert sys.unraisablehook == seen.append  # no interrupt: the hook before is back
+
+
+def _held_in_c(seconds: float) -> None:
+    """The main thread in one C call that a signal does not end and that releases the GIL,
+    as one of LLVM's long calls does (ctypes; glibc's system() waits through SIGTERM)."""
+    import ctypes
+
+    assert ctypes.CDLL(None).system(f"sleep {seconds}".encode()) == 0
+
+
+def test_a_signal_while_a_c_call_holds_the_compile_ends_the_run_from_the_watchdog(monkeypatch):
+    """Python runs the handler only when the C call returns (seconds later on a cold compile):
+    the watchdog thread reads the signal from its pipe and ends the run within
+    COMPILE_STOP_GRACE, with the signal's stop and exit code."""
+    import os
+    import signal
+
+    ended, exits = [], []
+    monkeypatch.setattr(run_control, "hard_exit", exits.append)  # (the real one: os._exit)
+    threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGTERM)).start()
+    started = time.monotonic()
+    with pytest.raises(run_control.CompileInterrupted):
+        with run_control.stop_on_signals(), \
+                run_control.interruptible_compiles(
+                    lambda: True, lambda stop: ended.append((time.monotonic(), stop))):
+            monkeypatch.setattr(run_control, "_compiling", 1)  # inside a numba compilation
+            _held_in_c(3)
+    assert len(ended) == 1 and exits == [143]
+    at, stop = ended[0]
+    assert at - started < 0.2 + run_control.COMPILE_STOP_GRACE + 1.0  # not after the 3 s
+    assert "SIGTERM" in stop.reason and stop.exit_code == 143
+
+
+def test_the_watchdog_leaves_a_prompt_stop_and_a_run_with_samples_alone(monkeypatch):
+    """The handler ran at once (the main thread in Python): the main thread ends the run.
+    Samples taken: the signal only requests the stop (the engine's next check), whatever
+    holds the main thread."""
+    import os
+    import signal
+
+    ended = []
+    monkeypatch.setattr(run_control, "hard_exit", lambda code: ended.append(code))
+    with pytest.raises(run_control.CompileInterrupted):
+        with run_control.stop_on_signals(), \
+                run_control.interruptible_compiles(lambda: True, ended.append):
+            monkeypatch.setattr(run_control, "_compiling", 1)
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5.0)  # the handler raises here
+    time.sleep(run_control.COMPILE_STOP_GRACE + 0.2)
+    assert ended == []
+    run_control.reset()
+    with run_control.stop_on_signals(), \
+            run_control.interruptible_compiles(lambda: False, ended.append):
+        monkeypatch.setattr(run_control, "_compiling", 1)
+        threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGTERM)).start()
+        _held_in_c(1)
+        monkeypatch.setattr(run_control, "_compiling", 0)
+    assert ended == [] and "SIGTERM" in run_control.stop_requested().reason
