@@ -30,8 +30,10 @@ import pickle
 import re
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, Iterator
 
 PACKAGE_DIR = Path(__file__).parent
 ENGINE_DIR = PACKAGE_DIR / "engine"
@@ -262,6 +264,40 @@ def cache_status(forms=()) -> CacheStatus:
 
 
 # ------------------------------------------------------------------- compile-time estimates
+
+
+WARMUP_LOCK_FILE = "warmup.lock"
+
+
+@contextmanager
+def warmup_lock(on_wait: Callable[[], None] | None = None) -> Iterator[bool]:
+    """Held while this process warms the kernel cache: another warm-up of the same cache
+    (`propdyn warmup`, a Dask worker's preload) waits for it, then finds the kernels there
+    instead of compiling them all again beside it. Yields whether it had to wait (`on_wait()`
+    called first). An advisory lock (flock) on a file in the cache folder; the operating
+    system releases it when the process ends, however it ends."""
+    import fcntl
+
+    folder = numba_cache_dir() or cache_root()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        handle = open(folder / WARMUP_LOCK_FILE, "a+")
+    except OSError:  # a read-only cache: nothing to warm into anyway; no lock to take
+        yield False
+        return
+    with handle:
+        waited = False
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            waited = True
+            if on_wait is not None:
+                on_wait()
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield waited
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _times_path() -> Path:

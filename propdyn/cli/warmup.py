@@ -10,12 +10,19 @@ kernel of the engine (tests/cli/test_startup.py), so a kernel these runs do not 
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 
 import typer
 
 from propdyn import _jit_cache, run_control
+from propdyn.run_control import Interrupted, raise_on_signals
 
 WARMUP_DURATION = 2.0  # [s] simulated per case (at least)
 BURN_SECONDS = 0.5  # [s] each burn of a case, moved to start at 0.5, 3.5, ... s
@@ -41,8 +48,9 @@ class CompileNotice:
     (_jit_cache.estimated_compile_seconds); `record`: remember this one's on a clean exit."""
 
     def __init__(self, console=None, listen: bool = False, show: bool = True,
-                 what: str = "run", record: bool = False):
+                 what: str = "run", record: bool = False, scale: float = 1.0):
         self.console = console
+        self.scale = scale  # the share of the estimate this process waits (warmup --jobs)
         self.listen = listen
         self.show = show
         self.what = what
@@ -112,7 +120,7 @@ class CompileNotice:
         console = self.console if self.console is not None else _console()
         if not console.is_terminal:
             return
-        seconds = _jit_cache.estimated_compile_seconds(self.status, self.kind)
+        seconds = _jit_cache.estimated_compile_seconds(self.status, self.kind) * self.scale
         console.print(NOTICE.format(seconds=_round(seconds)), highlight=False)
         self._spinner = console.status("compiling", spinner="dots")
         self._spinner.start()
@@ -172,15 +180,27 @@ def warmup_cases() -> list[tuple[str, list[str]]]:
     return cases
 
 
+def builtin_scenario(name: str):
+    """Built-in `name`'s validated scenario, as loading reads it but without the checks that
+    build its model (a [control] scenario's torque authority compiles kernels: asking which
+    kernels the warm-up needs must not compile them)."""
+    import tomllib
+
+    from propdyn.scenarios.builtins import builtin_file
+    from propdyn.scenarios.load import scenario_from_data
+
+    return scenario_from_data(tomllib.loads(builtin_file(name).read_text(encoding="utf-8")),
+                              f"builtin:{name}")
+
+
 def warmup_forms() -> list[tuple[bool, bool, bool, bool, bool]]:
     """The forms of `dynamics` the warm-up compiles: those of every built-in (its kinds of
     effectors; the slaved passes of pointed burns, with or without [control])."""
     from propdyn.engine.compile import dynamics_forms
-    from propdyn.scenarios.load import load_scenario
 
     forms = []
     for name in dict.fromkeys(name for name, _ in warmup_cases()):
-        scenario = load_scenario(name).scenario
+        scenario = builtin_scenario(name)
         forms += dynamics_forms(scenario)
         if scenario.control is not None and _has_pointed_burns(scenario):
             tanks, nozzles, pendulums, _, pressure_fed = forms[-1]  # _warm_prescribed_pointing's
@@ -192,18 +212,111 @@ def _has_pointed_burns(scenario) -> bool:
     return any(burn.pointed for burn in scenario.burn)
 
 
-def warm_kernels() -> int:
-    """Run every warm-up case (compiling what is not cached); the number of cases run."""
+def warm_kernels(names: list[str] | None = None) -> int:
+    """Run every warm-up case (of these built-ins only, if given), compiling what is not
+    cached; the number of cases run."""
     from propdyn.engine.simulate import compile_model, simulate
     from propdyn.scenarios.load import load_scenario
 
-    cases = warmup_cases()
+    cases = [(name, overrides) for name, overrides in warmup_cases()
+             if names is None or name in names]
     for name, overrides in cases:
         loaded = load_scenario(name, overrides)
         simulate(compile_model(loaded.scenario, source=loaded.source))
         if loaded.scenario.control is not None and _has_pointed_burns(loaded.scenario):
             _warm_prescribed_pointing(loaded)
     return len(cases)
+
+
+def warmup_groups(jobs: int) -> list[list[str]]:
+    """The built-ins in at most `jobs` groups of about equal compile time, one per process:
+    built-ins that compile the same kernels stay together (_shared_kernels); those sets
+    filled in largest first, each into the lightest group."""
+    shared = _shared_kernels()
+    jobs = max(1, min(jobs, len(shared)))
+    groups: list[tuple[float, list[str]]] = [(0.0, []) for _ in range(jobs)]
+    for weight, names in shared:
+        lightest = min(range(jobs), key=lambda job: groups[job][0])
+        load, members = groups[lightest]
+        groups[lightest] = (load + weight, members + names)
+    return [members for _, members in groups]
+
+
+def critical_share(groups: list[list[str]]) -> float:
+    """The share of a one-process warm-up's time that `groups` compiled at once take: that of
+    the heaviest group (the weights of warmup_groups)."""
+    weights = [sum(weight for weight, names in _shared_kernels() if names[0] in group)
+               for group in groups]
+    return max(weights) / sum(weights) if sum(weights) > 0 else 1.0
+
+
+def _shared_kernels() -> list[tuple[float, list[str]]]:
+    """(weight, built-ins) of the sets of built-ins that compile the same kernels (the same
+    kind of run, the same forms of `dynamics`), heaviest first; the weight is the benchmark's
+    compile time of that kind (_jit_cache.DEFAULT_COMPILE_SECONDS)."""
+    from propdyn.engine.compile import dynamics_forms
+
+    shared: dict[tuple, list[str]] = {}
+    for name in dict.fromkeys(name for name, _ in warmup_cases()):
+        scenario = builtin_scenario(name)
+        kind = _jit_cache.compile_kind(scenario)
+        shared.setdefault((kind, tuple(dynamics_forms(scenario))), []).append(name)
+    return sorted(((_jit_cache.DEFAULT_COMPILE_SECONDS[kind], names)
+                   for (kind, _), names in shared.items()), key=lambda item: -item[0])
+
+
+def default_jobs() -> int:
+    """The CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+JOB_CODE = "import sys; from propdyn.cli.warmup import warm_job; warm_job(sys.argv[1:])"
+
+
+def warm_job(names: list[str]) -> None:
+    """One process of `propdyn warmup --jobs N`: warm these built-ins, then print one JSON
+    line (cases run, kernels compiled, seconds compiling). Ctrl-C is its parent's to handle
+    (which then ends its jobs)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    with CompileNotice(listen=True, show=False) as notice:
+        cases = warm_kernels(names)
+    print(json.dumps({"cases": cases, "compiled": notice.compiled,
+                      "seconds": notice.seconds}), flush=True)
+
+
+class JobFailed(Exception):
+    """A warm-up job exited with an error (its last words in the message)."""
+
+
+def warm_in_jobs(groups: list[list[str]]) -> tuple[int, int]:
+    """Each group warmed by a process of its own, at once; (cases run, kernels compiled).
+    A signal meanwhile (raise_on_signals in the caller) ends the jobs before it goes on."""
+    logs = [tempfile.TemporaryFile(mode="w+") for _ in groups]
+    jobs = [subprocess.Popen([sys.executable, "-c", JOB_CODE, *names], stdout=log,
+                             stderr=subprocess.STDOUT, text=True)
+            for names, log in zip(groups, logs)]
+    try:
+        while any(job.poll() is None for job in jobs):
+            time.sleep(0.1)
+    finally:
+        for job in jobs:
+            if job.poll() is None:
+                job.kill()  # (numba writes each cache file whole or not at all)
+                job.wait()
+    cases = compiled = 0
+    for job, log, names in zip(jobs, logs, groups):
+        log.seek(0)
+        lines = log.read().strip().splitlines()
+        if job.returncode != 0 or not lines:
+            raise JobFailed(f"the warm-up job of {', '.join(names)} failed (exit "
+                            f"{job.returncode}): " + "\n".join(lines[-20:]))
+        done = json.loads(lines[-1])
+        cases, compiled = cases + done["cases"], compiled + done["compiled"]
+    return cases, compiled
 
 
 def _warm_prescribed_pointing(loaded) -> None:
@@ -220,14 +333,26 @@ def _warm_prescribed_pointing(loaded) -> None:
 
 def dask_setup(worker=None) -> None:
     """`dask worker ... --preload propdyn.cli.warmup`: the worker warms the kernels on its
-    machine's cache before it takes runs (nothing to do when that cache is warm)."""
-    if _jit_cache.cache_status(warmup_forms()).is_cold:
-        warm_kernels()
+    machine's cache before it takes runs (nothing to do when that cache is warm). Of the
+    workers of one cache the first warms it, on all the CPUs it may use; the others wait for
+    it (the cache's warm-up lock), then find it warm."""
+    with _jit_cache.warmup_lock():
+        if not _jit_cache.cache_status(warmup_forms()).is_cold:
+            return
+        jobs = default_jobs()
+        if jobs > 1:
+            warm_in_jobs(warmup_groups(jobs))
+        else:
+            warm_kernels()
 
 
 def warmup(
     check: bool = typer.Option(False, "--check",
                                help="Only say whether the cache is warm: exit 0 if so, 1 if not."),
+    jobs: int | None = typer.Option(
+        None, "--jobs", "-j", min=1, metavar="N",
+        help="Compile in N processes at once (default: the CPUs this process may use; at most "
+             "one per group of built-ins that share kernels)."),
 ) -> None:
     """Compile every numerical kernel into the cache now (CI images, cluster nodes)."""
     forms = warmup_forms()
@@ -237,17 +362,47 @@ def warmup(
     typer.echo(f"before: {len(before.cached)} of {before.total} kernels cached")
     if check:
         raise typer.Exit(1 if before.is_cold else 0)
+    with _jit_cache.warmup_lock(on_wait=_say_waiting) as waited:
+        if waited:  # what the other process compiled is there now
+            before = _jit_cache.cache_status(forms)
+            typer.echo(f"then: {len(before.cached)} of {before.total} kernels cached")
+        _warm(forms, before, default_jobs() if jobs is None else jobs)
+
+
+def _say_waiting() -> None:
+    typer.echo("another process is warming this cache: waiting for it", err=True)
+
+
+def _warm(forms, before: _jit_cache.CacheStatus, jobs: int) -> None:
+    groups = warmup_groups(jobs) if before.is_cold else [[]]
+    share = critical_share(groups) if len(groups) > 1 else 1.0
     started = time.perf_counter()
-    with CompileNotice(listen=True, what="warmup") as notice:
-        notice.status = before  # (with the forms: the share of kernels the warm-up compiles)
-        cases = warm_kernels()
+    if len(groups) > 1:
+        try:
+            with CompileNotice(what="warmup", scale=share) as notice, raise_on_signals():
+                notice.status = before
+                notice.started()  # (the jobs compile: this process waits for them)
+                cases, compiled = warm_in_jobs(groups)
+                notice.ended()
+        except JobFailed as failed:
+            typer.echo(f"error: {failed}", err=True)
+            raise typer.Exit(1) from None
+        except Interrupted as stop:  # the jobs ended already
+            typer.echo(f"propdyn: {stop}; the kernels compiled so far stay cached", err=True)
+            run_control.hard_exit(stop.exit_code)
+    else:
+        with CompileNotice(listen=True, what="warmup") as notice:
+            notice.status = before  # (with the forms: the share of kernels the warm-up compiles)
+            cases = warm_kernels()
+        compiled = notice.compiled
     elapsed = time.perf_counter() - started
     after = _jit_cache.cache_status(forms)
     if notice.seconds > 0 and before.cold:  # the notice's estimate, next time
-        _jit_cache.record_compile_seconds(notice.seconds, before, "warmup")
+        _jit_cache.record_compile_seconds(notice.seconds / share, before, "warmup")
+    in_jobs = f" in {len(groups)} processes" if len(groups) > 1 else ""
     typer.echo(f"ran {cases} short cases (every built-in x {len(WARMUP_INTEGRATORS)} "
-               f"integrators, a few simulated seconds each) in {elapsed:.1f} s; compiled "
-               f"{notice.compiled} kernels ({notice.seconds:.1f} s compiling)")
+               f"integrators, a few simulated seconds each){in_jobs} in {elapsed:.1f} s; "
+               f"compiled {compiled} kernels ({notice.seconds:.1f} s compiling)")
     typer.echo(f"after: {len(after.cached)} of {after.total} kernels cached")
     if after.cold:
         typer.echo("not reached by the warm-up (compiled by the first run that needs them): "

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import pty
 import select
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -334,20 +336,118 @@ def test_every_warmup_case_is_a_valid_scenario():
         {(n, i) for n in builtin_names() for i in integrators}
 
 
-def test_dask_preload_warms_only_a_cold_cache(monkeypatch):
+def test_dask_preload_warms_only_a_cold_cache(monkeypatch, tmp_path):
+    """Warm: nothing. Cold: one process on a 1-CPU machine, else the jobs of `warmup`."""
     from propdyn.cli import warmup
 
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))  # (its warm-up lock)
     kernels = _jit_cache.engine_kernels()
     calls = []
-    monkeypatch.setattr(warmup, "warm_kernels", lambda: calls.append(1))
+    monkeypatch.setattr(warmup, "warm_kernels", lambda: calls.append("in-process"))
+    monkeypatch.setattr(warmup, "warm_in_jobs", lambda groups: calls.append(len(groups)))
     monkeypatch.setattr(_jit_cache, "cache_status",
                         lambda forms=(): _jit_cache.CacheStatus(None, kernels, []))
     warmup.dask_setup(worker=None)
     assert calls == []
     monkeypatch.setattr(_jit_cache, "cache_status",
                         lambda forms=(): _jit_cache.CacheStatus(None, [], kernels))
+    monkeypatch.setattr(warmup, "default_jobs", lambda: 1)
     warmup.dask_setup(worker=None)
-    assert calls == [1]
+    monkeypatch.setattr(warmup, "default_jobs", lambda: 2)
+    warmup.dask_setup(worker=None)
+    assert calls == ["in-process", 2]
+
+
+def test_warmup_groups_split_the_builtins_once_keeping_shared_kernels_together():
+    """Every built-in in exactly one group; those compiling the same kernels (the closed
+    loops, the two rockets) in the same one; more jobs never a heavier critical path."""
+    from propdyn.cli import warmup
+    from propdyn.scenarios.builtins import builtin_names
+
+    shares = []
+    for jobs in (1, 2, 3, 8):
+        groups = warmup.warmup_groups(jobs)
+        flat = [name for group in groups for name in group]
+        assert sorted(flat) == sorted(builtin_names()) and len(groups) <= jobs
+        assert all(groups), groups
+        for pair in (("detumble", "leo-to-geo"), ("rocket-centrifugal", "rocket-uniform")):
+            assert any(set(pair) <= set(group) for group in groups), (pair, groups)
+        shares.append(warmup.critical_share(groups))
+    assert shares[0] == 1.0 and 0.5 <= shares[1] < 0.7  # (the closed loops: 90 of 195 s)
+    assert shares == sorted(shares, reverse=True)
+
+
+def test_warm_in_jobs_adds_up_its_jobs_and_says_which_failed(monkeypatch):
+    from propdyn.cli import warmup
+
+    monkeypatch.setattr(warmup, "JOB_CODE", "import sys, json; print('numba says hello'); "
+                        "print(json.dumps({'cases': len(sys.argv) - 1, 'compiled': 7, "
+                        "'seconds': 1.5}))")
+    assert warmup.warm_in_jobs([["a", "b"], ["c"]]) == (3, 14)
+    monkeypatch.setattr(warmup, "JOB_CODE", "import sys; sys.argv[1] == 'c' and "
+                        "sys.exit('no such kernel'); print('{\"cases\": 1, \"compiled\": 1}')")
+    with pytest.raises(warmup.JobFailed, match=r"job of c failed \(exit 1\): no such kernel"):
+        warmup.warm_in_jobs([["a"], ["c"]])
+
+
+def test_a_signal_while_the_jobs_warm_ends_them(monkeypatch):
+    """Ctrl-C or SIGTERM to `warmup`: its jobs end with it (none left compiling)."""
+    from propdyn import run_control
+    from propdyn.cli import warmup
+
+    started = []
+    popen = subprocess.Popen
+
+    def recording(*args, **kwargs):
+        started.append(popen(*args, **kwargs))
+        return started[-1]
+
+    monkeypatch.setattr(warmup.subprocess, "Popen", recording)
+    monkeypatch.setattr(warmup, "JOB_CODE", "import time; time.sleep(120)")
+    threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGTERM)).start()
+    with pytest.raises(run_control.Interrupted):
+        with run_control.raise_on_signals():
+            warmup.warm_in_jobs([["a"], ["b"]])
+    assert len(started) == 2 and all(job.poll() is not None for job in started)
+
+
+def test_a_second_warmup_of_one_cache_waits_for_the_first(tmp_path, monkeypatch):
+    """The cache's warm-up lock: a second process waits (and says so) until the first is done;
+    it is the operating system's, so a killed holder frees it."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    code = ("from propdyn import _jit_cache\n"
+            "with _jit_cache.warmup_lock(on_wait=lambda: print('waiting', flush=True)) as w:\n"
+            "    print('held', w, flush=True)\n")
+    with _jit_cache.warmup_lock() as waited:
+        assert not waited
+        second = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                                  text=True, env=dict(os.environ))
+        assert second.stdout.readline() == "waiting\n"
+        time.sleep(0.3)
+        assert second.poll() is None  # still waiting
+    out, _ = second.communicate(timeout=60)
+    assert out == "held True\n"
+    hold = code + "    import time; time.sleep(60)\n"
+    holder = subprocess.Popen([sys.executable, "-c", hold], stdout=subprocess.PIPE, text=True,
+                              env=dict(os.environ))
+    assert holder.stdout.readline() == "held False\n"
+    holder.kill()
+    holder.wait()
+    with _jit_cache.warmup_lock() as waited:
+        assert not waited
+
+
+def test_warmup_check_compiles_nothing(tmp_path):
+    """Asking whether the cache is warm reads files only (it compiled a [control] built-in's
+    mapping for 17 s and then counted those kernels as cached)."""
+    env = isolated_env(tmp_path)
+    started = time.perf_counter()
+    check = subprocess.run([console_script(), "warmup", "--check"], env=env, cwd=tmp_path,
+                           capture_output=True, text=True, timeout=300)
+    assert check.returncode == 1, check.stderr
+    assert "before: 0 of " in check.stdout, check.stdout
+    assert time.perf_counter() - started < 10.0
+    assert not list((tmp_path / "cache").rglob("*.nbi"))
 
 
 # ------------------------------------------------------------------------- warmup, slowly
@@ -355,8 +455,9 @@ def test_dask_preload_warms_only_a_cold_cache(monkeypatch):
 
 @pytest.mark.slow
 def test_two_concurrent_warmups_of_one_empty_cache_then_nothing_compiles(tmp_path):
-    """Two processes warm the same empty cache at once (one on a terminal, one in a pipe):
-    both succeed; the cache then holds every kernel and a third warmup compiles none."""
+    """Two `propdyn warmup` of the same empty cache at once (one on a terminal, one in a
+    pipe): one compiles every kernel (in its jobs), the other waits for it, saying so, then
+    compiles none; both succeed; the cache then holds every kernel and a third compiles none."""
     env = isolated_env(tmp_path)
     assert _cold_count(env) == _jit_cache.cache_status().total
     piped = subprocess.Popen([console_script(), "warmup"], env=env, cwd=tmp_path,
@@ -365,7 +466,15 @@ def test_two_concurrent_warmups_of_one_empty_cache_then_nothing_compiles(tmp_pat
     out, err = piped.communicate(timeout=900)
     assert code == 0, on_terminal
     assert piped.returncode == 0, err
-    assert on_terminal.count("compiling numerical kernels, once, about ") == 1
+    said = {"terminal": on_terminal, "pipe": out + err}
+    waited = [where for where, text in said.items()
+              if "another process is warming this cache: waiting for it" in text]
+    assert len(waited) == 1, said
+    compiled = "pipe" if waited == ["terminal"] else "terminal"
+    assert "compiled 0 kernels" in said[waited[0]]
+    assert re.search(r"in \d processes in [\d.]+ s; compiled [1-9]\d* kernels", said[compiled])
+    assert on_terminal.count("compiling numerical kernels, once, about ") == \
+        (1 if compiled == "terminal" else 0)
     assert "compiling numerical kernels" not in err + out  # not in a pipe
     from propdyn.cli.warmup import warmup_forms
 
