@@ -313,6 +313,12 @@ def _handling(signums, handler) -> Iterator[None]:
             signal.signal(signum, old)
 
 
+def on_signals(handler: Callable[[int, object], None]):
+    """`handler` for SIGINT and SIGTERM while inside (main thread only), the previous ones
+    restored after."""
+    return _handling(tuple(SIGNAL_NAMES), handler)
+
+
 def exit_on_signals() -> None:
     """Until a command installs its own handling: SIGINT or SIGTERM exits at once, 130 / 143,
     without a traceback (the console script's start, before anything is written)."""

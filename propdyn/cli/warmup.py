@@ -369,6 +369,18 @@ def warmup(
         _warm(forms, before, default_jobs() if jobs is None else jobs)
 
 
+def _exit_on_signal(signum: int, frame: object) -> None:
+    _stopped_compiling(run_control.RunStopped(run_control.signal_reason(signum),
+                                              run_control.exit_code_of(signum)))
+
+
+def _stopped_compiling(stop) -> None:
+    """Exit at once on a signal: by the handler, or by run_control's watchdog when one long
+    LLVM call holds this process's compile (the handler runs only when it returns)."""
+    typer.echo(f"propdyn: {stop.reason}; the kernels compiled so far stay cached", err=True)
+    run_control.hard_exit(stop.exit_code)
+
+
 def _say_waiting() -> None:
     typer.echo("another process is warming this cache: waiting for it", err=True)
 
@@ -391,7 +403,9 @@ def _warm(forms, before: _jit_cache.CacheStatus, jobs: int) -> None:
             typer.echo(f"propdyn: {stop}; the kernels compiled so far stay cached", err=True)
             run_control.hard_exit(stop.exit_code)
     else:
-        with CompileNotice(listen=True, what="warmup") as notice:
+        with CompileNotice(listen=True, what="warmup") as notice, \
+                run_control.on_signals(_exit_on_signal), \
+                run_control.interruptible_compiles(lambda: True, _stopped_compiling):
             notice.status = before  # (with the forms: the share of kernels the warm-up compiles)
             cases = warm_kernels()
         compiled = notice.compiled

@@ -411,6 +411,25 @@ def test_a_signal_while_the_jobs_warm_ends_them(monkeypatch):
     assert len(started) == 2 and all(job.poll() is not None for job in started)
 
 
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_a_signal_stops_a_cold_warmup_at_once_and_says_what_stays(tmp_path, jobs):
+    """SIGTERM a few seconds into a cold warm-up, in one process or in jobs: exit 143 within
+    a second, saying that what was compiled stays cached (not "nothing was written")."""
+    env = isolated_env(tmp_path)
+    warming = subprocess.Popen([console_script(), "warmup", "--jobs", jobs], env=env,
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    time.sleep(4.0)  # loading the built-ins, then compiling
+    assert warming.poll() is None
+    sent = time.monotonic()
+    warming.send_signal(signal.SIGTERM)
+    out, err = warming.communicate(timeout=60)
+    assert warming.returncode == 143, err
+    assert time.monotonic() - sent < 5.0  # (wall on a loaded machine; 0.05 s idle)
+    assert "terminated by SIGTERM; the kernels compiled so far stay cached" in err, err
+    assert "Traceback" not in err
+
+
 def test_a_second_warmup_of_one_cache_waits_for_the_first(tmp_path, monkeypatch):
     """The cache's warm-up lock: a second process waits (and says so) until the first is done;
     it is the operating system's, so a killed holder frees it."""
