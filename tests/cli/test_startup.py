@@ -491,7 +491,7 @@ def test_two_concurrent_warmups_of_one_empty_cache_then_nothing_compiles(tmp_pat
     assert len(waited) == 1, said
     compiled = "pipe" if waited == ["terminal"] else "terminal"
     assert "compiled 0 kernels" in said[waited[0]]
-    assert re.search(r"in \d processes in [\d.]+ s; compiled [1-9]\d* kernels", said[compiled])
+    assert re.search(r" in [\d.]+ s; compiled [1-9]\d* kernels", said[compiled])  # (in jobs or not)
     assert on_terminal.count("compiling numerical kernels, once, about ") == \
         (1 if compiled == "terminal" else 0)
     assert "compiling numerical kernels" not in err + out  # not in a pipe
