@@ -41,9 +41,10 @@ ENGINE_DIR = PACKAGE_DIR / "engine"
 # itself (the project's 2-core machine, 2026-12-25, bench/bench_startup.py --cold): the first
 # run of an open-loop built-in 19-35 s ("run"), with pointed burns 44 s ("run:pointed"), with
 # a compiled closed loop 83-111 s ("run:closed_loop"), by the hour of this shared VM;
-# `propdyn warmup` (every built-in's kernels) 182 s.
+# `propdyn warmup` (every built-in's kernels) 182 s in one process; `propdyn validate` of a
+# [control] built-in (its torque-authority check builds the model) 20 s.
 DEFAULT_COMPILE_SECONDS = {"run": 30.0, "run:pointed": 45.0, "run:closed_loop": 90.0,
-                           "warmup": 182.0}
+                           "warmup": 182.0, "validate": 20.0}
 RUN_KINDS = ("run", "run:pointed", "run:closed_loop")  # compile_kind's, one figure each
 _expected_run = "run"  # the kind of the run this process last loaded (expect_run)
 COMPILE_TIMES_FILE = "compile-seconds.json"
@@ -320,7 +321,7 @@ def _recorded() -> dict:
 
 
 def record_compile_seconds(seconds: float, status: CacheStatus, what: str = "run") -> None:
-    """Remember how long a `what` (RUN_KINDS or "warmup") compiled on this machine, from the
+    """Remember how long a `what` (RUN_KINDS, "warmup", "validate") compiled here, from the
     cache state `status` it started with (scaled to an empty cache; for the notice)."""
     path = _times_path()
     recorded = _recorded()
@@ -335,7 +336,7 @@ def record_compile_seconds(seconds: float, status: CacheStatus, what: str = "run
 
 
 def estimated_compile_seconds(status: CacheStatus, what: str = "run") -> float:
-    """About how long a `what` (a run of one of RUN_KINDS, or "warmup") compiles from the
+    """About how long a `what` (a run of RUN_KINDS, "warmup", "validate") compiles from the
     cache state `status`: the last one timed on this machine; else, for a kind of run not
     timed here, another kind's time here scaled by their benchmark figures (this machine's
     speed); else the benchmark's figure. Scaled to the share of kernels that compile."""

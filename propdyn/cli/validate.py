@@ -20,7 +20,7 @@ def validate(
     all_valid = True
     for source in sources:
         try:
-            loaded = load_scenario(source, overrides)
+            loaded = load_scenario(source, overrides, building=_compile_notice)
         except ScenarioError as err:
             report_bad_input(err)
             all_valid = False
@@ -31,6 +31,14 @@ def validate(
         typer.echo(f"{loaded.source}: ok")
     if not all_valid:
         raise typer.Exit(BAD_INPUT_EXIT)
+
+
+def _compile_notice():
+    """While a [control] scenario's torque authority is checked on its model, which compiles
+    kernels on an empty cache (about 20 s): the notice and spinner on a terminal."""
+    from propdyn.cli.warmup import CompileNotice
+
+    return CompileNotice(what="validate", record=True)
 
 
 def register(app: typer.Typer) -> None:

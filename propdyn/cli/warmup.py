@@ -44,10 +44,10 @@ class CompileNotice:
 
     Cheap when the cache is warm: the cache is checked from its files (no numba import) and
     nothing else happens. `listen=True` counts compilations whatever the check says.
-    `what`: "run" or "warmup", whose last compile time on this machine the estimate scales
-    (_jit_cache.estimated_compile_seconds); `record`: remember this one's on a clean exit;
-    `scale`: the share of that estimate this process waits (`warmup --jobs`: the heaviest
-    job's)."""
+    `what`: "run", "warmup" or "validate", whose last compile time on this machine the
+    estimate scales (_jit_cache.estimated_compile_seconds); `record`: remember this one's on
+    a clean exit; `scale`: the share of that estimate this process waits (`warmup --jobs`:
+    the heaviest job's)."""
 
     def __init__(self, console=None, listen: bool = False, show: bool = True,
                  what: str = "run", record: bool = False, scale: float = 1.0):

@@ -16,10 +16,11 @@ import re
 import stat
 import tomllib
 import typing
+from contextlib import nullcontext
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, ContextManager, Iterable
 
 from pydantic import BaseModel, ValidationError
 
@@ -92,8 +93,11 @@ def did_you_mean(word: str, known: Iterable[str]) -> str:
 # ---------------------------------------------------------------------------------- loading
 
 
-def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> LoadedScenario:
-    """Load a file path or a built-in name (optionally written `builtin:NAME`)."""
+def load_scenario(source: str | Path, overrides: Iterable[str] = (),
+                  building: Callable[[], ContextManager] = nullcontext) -> LoadedScenario:
+    """Load a file path or a built-in name (optionally written `builtin:NAME`). `building()`:
+    a context around the checks that build the scenario's model (`builds_model`; on an empty
+    kernel cache they compile: `propdyn validate` shows the compile notice there)."""
     label, original = _read_source(source)
     overrides = list(overrides)
     data = _parse_toml(original, label)
@@ -101,16 +105,23 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = ()) -> LoadedSc
     text = dump_toml(data) if overrides else original
     scenario = scenario_from_data(data, label, set_paths)
     _jit_cache.expect_run(scenario)  # (the compile notice's estimate)
-    check_torque_authority(scenario, label)
+    if builds_model(scenario):
+        with building():
+            check_torque_authority(scenario, label)
     digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
     return LoadedScenario(scenario=scenario, toml_text=text, source=label, sha256=digest)
+
+
+def builds_model(scenario: Scenario) -> bool:
+    """Whether loading checks what only the engine's model can tell (check_torque_authority)."""
+    return scenario.control is not None and bool(scenario.control.thrusters)
 
 
 def check_torque_authority(scenario: Scenario, label: str) -> None:
     """`[control] thrusters` must torque about every body axis. The check is the engine's
     (its compile step, with the mass properties at t = 0); run here, at validation, it is
     bad input (exit 2) instead of a failed run. Imports the engine only for such scenarios."""
-    if scenario.control is None or not scenario.control.thrusters:
+    if not builds_model(scenario):
         return
     from propdyn.engine.compile import compile_model
 

@@ -310,6 +310,19 @@ def test_a_stop_while_compiling_puts_the_spinner_away(tmp_path):
     assert "compiling" not in out[out.rfind("\n", 0, summary):summary], repr(out[-600:])
 
 
+def test_validate_says_when_a_control_check_compiles(tmp_path):
+    """A [control] scenario's torque-authority check builds its model: on an empty cache it
+    compiled for about 20 s with nothing on the terminal; now the notice, once, then "ok"; the
+    same command again (cache warm): no notice. (Without [control]: no numba at all, above.)"""
+    env = isolated_env(tmp_path)
+    code, out = run_on_pty([console_script(), "validate", "detumble"], env, tmp_path)
+    assert code == 0, out
+    assert out.count("compiling numerical kernels, once, about ") == 1, out
+    assert out.rstrip().endswith("builtin:detumble: ok"), repr(out[-200:])
+    code, again = run_on_pty([console_script(), "validate", "detumble"], env, tmp_path)
+    assert code == 0 and "compiling" not in again and "builtin:detumble: ok" in again
+
+
 def test_no_notice_and_no_numba_import_when_warm(tmp_path, monkeypatch):
     from propdyn.cli import warmup
 
