@@ -70,7 +70,7 @@ def compile_kind(scenario) -> str:
     passes of pointed burns, or neither."""
     if scenario.control is not None:
         return "run:closed_loop"
-    return "run:pointed" if any(burn.pointed for burn in scenario.burn) else "run"
+    return "run:pointed" if scenario.has_pointed_burns else "run"
 
 
 def expect_run(scenario) -> None:

@@ -71,8 +71,8 @@ class CompileNotice:
 
     @property
     def kind(self) -> str:
-        """What compiles: "warmup", or the kind of the run the command loaded
-        (_jit_cache.expected_run)."""
+        """What compiles: `what` ("warmup", "validate"), or for a run the kind of the run
+        the command loaded (_jit_cache.expected_run)."""
         return _jit_cache.expected_run() if self.what == "run" else self.what
 
     def __enter__(self) -> CompileNotice:
@@ -183,16 +183,12 @@ def warmup_cases() -> list[tuple[str, list[str]]]:
 
 
 def builtin_scenario(name: str):
-    """Built-in `name`'s validated scenario, as loading reads it but without the checks that
-    build its model (a [control] scenario's torque authority compiles kernels: asking which
-    kernels the warm-up needs must not compile them)."""
-    import tomllib
+    """Built-in `name`'s validated scenario, read as loading reads it but without the checks
+    that build its model (a [control] scenario's torque authority compiles kernels: asking
+    which kernels the warm-up needs must not compile them)."""
+    from propdyn.scenarios.load import read_scenario
 
-    from propdyn.scenarios.builtins import builtin_file
-    from propdyn.scenarios.load import scenario_from_data
-
-    return scenario_from_data(tomllib.loads(builtin_file(name).read_text(encoding="utf-8")),
-                              f"builtin:{name}")
+    return read_scenario(name).scenario
 
 
 def warmup_forms() -> list[tuple[bool, bool, bool, bool, bool]]:
@@ -204,14 +200,10 @@ def warmup_forms() -> list[tuple[bool, bool, bool, bool, bool]]:
     for name in dict.fromkeys(name for name, _ in warmup_cases()):
         scenario = builtin_scenario(name)
         forms += dynamics_forms(scenario)
-        if scenario.control is not None and _has_pointed_burns(scenario):
+        if scenario.control is not None and scenario.has_pointed_burns:
             tanks, nozzles, pendulums, _, pressure_fed = forms[-1]  # _warm_prescribed_pointing's
             forms.append((tanks, nozzles, pendulums, True, pressure_fed))
     return list(dict.fromkeys(forms))
-
-
-def _has_pointed_burns(scenario) -> bool:
-    return any(burn.pointed for burn in scenario.burn)
 
 
 def warm_kernels(names: list[str] | None = None) -> int:
@@ -225,7 +217,7 @@ def warm_kernels(names: list[str] | None = None) -> int:
     for name, overrides in cases:
         loaded = load_scenario(name, overrides)
         simulate(compile_model(loaded.scenario, source=loaded.source))
-        if loaded.scenario.control is not None and _has_pointed_burns(loaded.scenario):
+        if loaded.scenario.control is not None and loaded.scenario.has_pointed_burns:
             _warm_prescribed_pointing(loaded)
     return len(cases)
 
@@ -313,12 +305,25 @@ def warm_in_jobs(groups: list[list[str]]) -> tuple[int, int]:
     for job, log, names in zip(jobs, logs, groups):
         log.seek(0)
         lines = log.read().strip().splitlines()
-        if job.returncode != 0 or not lines:
+        done = _job_summary(lines) if job.returncode == 0 else None
+        if done is None:
             raise JobFailed(f"the warm-up job of {', '.join(names)} failed (exit "
                             f"{job.returncode}): " + "\n".join(lines[-20:]))
-        done = json.loads(lines[-1])
         cases, compiled = cases + done["cases"], compiled + done["compiled"]
     return cases, compiled
+
+
+def _job_summary(lines: list[str]) -> dict | None:
+    """warm_job's JSON line, the last one printed (a warning may follow it at the job's exit);
+    None if there is none."""
+    for line in reversed(lines):
+        try:
+            done = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(done, dict) and {"cases", "compiled"} <= done.keys():
+            return done
+    return None
 
 
 def _warm_prescribed_pointing(loaded) -> None:
@@ -372,15 +377,19 @@ def warmup(
 
 
 def _exit_on_signal(signum: int, frame: object) -> None:
-    _stopped_compiling(run_control.RunStopped(run_control.signal_reason(signum),
-                                              run_control.exit_code_of(signum)))
+    _exit_cached(run_control.signal_reason(signum), run_control.exit_code_of(signum))
 
 
 def _stopped_compiling(stop) -> None:
-    """Exit at once on a signal: by the handler, or by run_control's watchdog when one long
-    LLVM call holds this process's compile (the handler runs only when it returns)."""
-    typer.echo(f"propdyn: {stop.reason}; the kernels compiled so far stay cached", err=True)
-    run_control.hard_exit(stop.exit_code)
+    """run_control's watchdog: one long LLVM call holds this process's compile (the handler
+    runs only when it returns)."""
+    _exit_cached(stop.reason, stop.exit_code)
+
+
+def _exit_cached(reason: str, code: int) -> None:
+    """A warm-up stopped (a signal): exit at once, saying what stays."""
+    typer.echo(f"propdyn: {reason}; the kernels compiled so far stay cached", err=True)
+    run_control.hard_exit(code)
 
 
 def _say_waiting() -> None:
@@ -402,8 +411,7 @@ def _warm(forms, before: _jit_cache.CacheStatus, jobs: int) -> None:
             typer.echo(f"error: {failed}", err=True)
             raise typer.Exit(1) from None
         except Interrupted as stop:  # the jobs ended already
-            typer.echo(f"propdyn: {stop}; the kernels compiled so far stay cached", err=True)
-            run_control.hard_exit(stop.exit_code)
+            _exit_cached(str(stop), stop.exit_code)
     else:
         with CompileNotice(listen=True, what="warmup") as notice, \
                 run_control.on_signals(_exit_on_signal), \

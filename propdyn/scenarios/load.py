@@ -98,16 +98,23 @@ def load_scenario(source: str | Path, overrides: Iterable[str] = (),
     """Load a file path or a built-in name (optionally written `builtin:NAME`). `building()`:
     a context around the checks that build the scenario's model (`builds_model`; on an empty
     kernel cache they compile: `propdyn validate` shows the compile notice there)."""
+    loaded = read_scenario(source, overrides)
+    _jit_cache.expect_run(loaded.scenario)  # (the compile notice's estimate)
+    if builds_model(loaded.scenario):
+        with building():
+            check_torque_authority(loaded.scenario, loaded.source)
+    return loaded
+
+
+def read_scenario(source: str | Path, overrides: Iterable[str] = ()) -> LoadedScenario:
+    """`load_scenario` without the checks that build the model (which compile kernels on an
+    empty cache): what a scenario is, for tools that only ask (the warm-up's kernel list)."""
     label, original = _read_source(source)
     overrides = list(overrides)
     data = _parse_toml(original, label)
     data, set_paths = apply_overrides(data, overrides, label)
     text = dump_toml(data) if overrides else original
     scenario = scenario_from_data(data, label, set_paths)
-    _jit_cache.expect_run(scenario)  # (the compile notice's estimate)
-    if builds_model(scenario):
-        with building():
-            check_torque_authority(scenario, label)
     digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
     return LoadedScenario(scenario=scenario, toml_text=text, source=label, sha256=digest)
 

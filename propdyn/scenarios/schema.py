@@ -918,6 +918,11 @@ class Scenario(StrictModel):
         _raise_if_any([problem for check in checks for problem in check(self)])
         return self
 
+    @property
+    def has_pointed_burns(self) -> bool:
+        """Whether any burn is pointed (Burn.pointed)."""
+        return any(burn.pointed for burn in self.burn)
+
     def feeding_tanks(self, thruster: str) -> list[Tank]:
         """The tanks a thruster can draw from: its feed's and its valves' (a share > 0)."""
         feeds = [t.feed for t in self.thruster if t.name == thruster]

@@ -397,6 +397,9 @@ def test_warm_in_jobs_adds_up_its_jobs_and_says_which_failed(monkeypatch):
                         "print(json.dumps({'cases': len(sys.argv) - 1, 'compiled': 7, "
                         "'seconds': 1.5}))")
     assert warmup.warm_in_jobs([["a", "b"], ["c"]]) == (3, 14)
+    monkeypatch.setattr(warmup, "JOB_CODE", "import json; print(json.dumps({'cases': 2, "
+                        "'compiled': 5})); print('Exception ignored in: <llvmlite ...>')")
+    assert warmup.warm_in_jobs([["a"]]) == (2, 5)  # words after its summary: still read
     monkeypatch.setattr(warmup, "JOB_CODE", "import sys; sys.argv[1] == 'c' and "
                         "sys.exit('no such kernel'); print('{\"cases\": 1, \"compiled\": 1}')")
     with pytest.raises(warmup.JobFailed, match=r"job of c failed \(exit 1\): no such kernel"):
